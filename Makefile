@@ -1,0 +1,37 @@
+# compax — two commands: `make demo` and `make test` (see README.md).
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.compax-installed
+CORES  ?= all
+
+.PHONY: setup demo test bench lint clean
+
+# (Re)install when pyproject.toml changes; the stamp keeps repeated runs fast.
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[test]"
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+demo: setup
+	$(BIN)/compax demo-data --config config/config.yaml
+	$(BIN)/snakemake --cores $(CORES)
+	@echo ""
+	@echo "Report: $(CURDIR)/results/report/index.html"
+
+test: setup
+	$(BIN)/python -m pytest
+
+bench: setup
+	@set -e; for script in tests/benchmarks/bench_*.py; do \
+		echo "== $$script"; $(BIN)/python $$script; done
+
+lint: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+clean:
+	rm -rf results .snakemake resources/demo

@@ -1,0 +1,32 @@
+# compax demo configuration: the thesis's specimen set (Tables 4.2-4.4) with synthetic data.
+# Every option is documented in config/schema/config.schema.yaml.
+
+specimens: config/specimens.tsv      # specimen sheet (TSV)
+tests: config/tests.tsv              # mechanical test sheet (TSV)
+scans: config/scans.tsv              # micro-CT scan sheet (TSV)
+formulations: config/formulations.yaml
+results: results                     # all outputs go below this folder
+
+tests_reduction:
+  stabilization_tolerance: 0.01      # stabilized: peak changes < 1 % of the previous one
+  toe_compensation: true             # detect and report the machine-specimen mating offset
+  ultimate_fraction: 0.8             # eps_max,cyclic = round(0.8 * mean eps_ultimate) (Ch. 4.3)
+  min_level_fraction: 0.6667         # eps_min,cyclic <= 2/3 eps_max,cyclic (Ch. 4.3)
+
+synthetic:                           # `compax demo-data`: the bundled synthetic dataset
+  out_dir: resources/demo
+  seed: 20201
+  strain_rate_per_s: 0.001           # Ch. 4.2.2
+  sampling_hz: 10.0                  # 1e-4 strain per sample at 0.001/s
+  toe_offset: 0.012                  # machine-specimen mating offset eps_o (Ch. 5.4.3: 1.2 %)
+  toe_width: 0.003                   # strain over which the mating closes
+  force_noise_N: 0.25                # load-cell noise, standard deviation (500 N cell)
+  displacement_noise_mm: 0.0005      # LVDT noise, standard deviation
+  force_unit: kN                     # units written in the MTS exports
+  # The aged state is EXPLICITLY SYNTHETIC: the model has no ageing law. Aged tests use the
+  # formulation's preset with every shear modulus (mu_k, mu_ij) scaled by this factor, chosen
+  # to mimic Ch. 4.4.2 (85-00 stiffens and strengthens by ~40 %; aluminized ones change little).
+  aged_modulus_factor:
+    "85-00": 1.40
+    "85-15": 0.97
+    "85-30": 0.97

@@ -1,0 +1,1 @@
+"""Micro-CT processing: preprocessing, mask, thresholds, segmentation, tessellation."""

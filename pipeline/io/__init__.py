@@ -1,0 +1,21 @@
+"""Readers and writers: mechanical test files, CT stacks, netCDF and provenance."""
+
+from pipeline.io._provenance import (
+    atomic_path,
+    provenance,
+    sha256,
+    write_csv_atomic,
+    write_json_atomic,
+    write_netcdf_atomic,
+    write_text_atomic,
+)
+
+__all__ = [
+    "atomic_path",
+    "provenance",
+    "sha256",
+    "write_csv_atomic",
+    "write_json_atomic",
+    "write_netcdf_atomic",
+    "write_text_atomic",
+]

@@ -1,0 +1,123 @@
+"""Provenance records and atomic output writing.
+
+Every output of compax records the package version, the SHA-256 of each input file and
+the resolved configuration that produced it. Timestamps are deliberately left out so that
+reruns are byte-identical.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Iterable, Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+_CHUNK = 1 << 20
+
+
+def sha256(path: str | Path) -> str:
+    """SHA-256 hex digest of a file, read in 1 MiB chunks."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(_CHUNK), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def provenance(inputs: Iterable[str | Path] = (), config: Mapping[str, Any] | None = None) -> dict:
+    """Provenance record: package version, input SHA-256s and the producing config.
+
+    Parameters
+    ----------
+    inputs : iterable of path
+        Input files; each is hashed. Paths are recorded as given (relative paths stay
+        relative so that records do not depend on the checkout location).
+    config : mapping, optional
+        The resolved configuration section that produced the output (must be JSON
+        serialisable).
+    """
+    from pipeline import __version__
+
+    return {
+        "software": "compax",
+        "version": __version__,
+        "inputs": {str(p): sha256(p) for p in sorted(map(str, inputs))},
+        "config": dict(config or {}),
+    }
+
+
+def provenance_json(record: Mapping[str, Any]) -> str:
+    """Canonical JSON text of a provenance record (sorted keys, stable across runs)."""
+    return json.dumps(record, sort_keys=True, default=_jsonable)
+
+
+def _jsonable(value: Any) -> Any:
+    try:
+        import numpy as np
+
+        if isinstance(value, np.generic):
+            return value.item()
+        if isinstance(value, np.ndarray):
+            return value.tolist()
+    except ImportError:  # pragma: no cover - numpy is a hard dependency
+        pass
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; move it into place only on success.
+
+    The temporary file lives in the destination directory so the final ``os.replace``
+    is atomic. On any exception the temporary file is removed and ``path`` is left as it
+    was (absent, or the previous version).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, path)
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        raise
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (UTF-8)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+def write_csv_atomic(path: str | Path, frame, record: Mapping[str, Any]) -> None:
+    """Write a DataFrame as CSV with a ``# provenance: {...}`` first line, atomically.
+
+    Read it back with ``pandas.read_csv(path, comment="#")``.
+    """
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8", newline="") as handle:
+            handle.write(f"# provenance: {provenance_json(record)}\n")
+            frame.to_csv(handle, index=False, float_format="%.10g", lineterminator="\n")
+
+
+def write_netcdf_atomic(path: str | Path, dataset, record: Mapping[str, Any]) -> None:
+    """Write an xarray Dataset to netCDF4 with a ``provenance`` global attribute."""
+    dataset = dataset.copy()
+    dataset.attrs["provenance"] = provenance_json(record)
+    with atomic_path(path) as tmp:
+        dataset.to_netcdf(tmp, engine="netcdf4")
+
+
+def write_json_atomic(path: str | Path, payload: Mapping[str, Any]) -> None:
+    """Write a JSON document atomically with sorted keys and a trailing newline."""
+    write_text_atomic(
+        path, json.dumps(payload, sort_keys=True, indent=2, default=_jsonable) + "\n"
+    )

@@ -1,0 +1,1 @@
+"""HTML comparison report (Jinja2 templates and matplotlib figures)."""

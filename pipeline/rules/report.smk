@@ -1,0 +1,22 @@
+# The HTML comparison report: a self-contained folder results/report/ (index.html + figures).
+
+
+rule report:
+    input:
+        tests=rules.summarize_tests.output,
+        curves=expand(f"{RESULTS}/tests/{{test}}/curve.nc", test=TESTS.index),
+        sheets=CONFIG_FILES,
+    output:
+        report(
+            directory(f"{RESULTS}/report"),
+            htmlindex="index.html",
+            caption="captions/report.rst",
+            category="Comparison report",
+        ),
+    log:
+        f"{RESULTS}/logs/report.log",
+    params:
+        config=workflow.configfiles[0],
+    run:
+        compax(["report", "--config", params.config, "--results", RESULTS,
+                "--out", output[0]], log[0])

@@ -1,0 +1,1 @@
+"""Ground-truth generators: synthetic mechanical tests and CT phantoms."""
