@@ -17,6 +17,7 @@ from pipeline import InputError, __version__
 # ``func`` on its parsers. Imported lazily so that ``compax --help`` stays fast.
 _COMMAND_MODULES: tuple[str, ...] = (
     "pipeline._cli_tests",
+    "pipeline._cli_report",
 )
 
 

@@ -1,6 +1,7 @@
 """Readers and writers: mechanical test files, CT stacks, netCDF and provenance."""
 
 from pipeline.io._provenance import (
+    atomic_directory,
     atomic_path,
     provenance,
     sha256,
@@ -11,6 +12,7 @@ from pipeline.io._provenance import (
 )
 
 __all__ = [
+    "atomic_directory",
     "atomic_path",
     "provenance",
     "sha256",

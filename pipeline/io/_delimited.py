@@ -65,7 +65,8 @@ def read_rows(path: str | Path) -> Rows:
             if any(fields) and not lines[reader.line_num - 1].lstrip().startswith("#"):
                 rows.append((reader.line_num, fields))
     except csv.Error as error:
-        raise InputError(f"line {reader.line_num + 1}: not delimited text ({error})", path) from None
+        problem = f"line {reader.line_num + 1}: not delimited text ({error})"
+        raise InputError(problem, path) from None
     return Rows(rows, comments, delimiter, path)
 
 
@@ -79,12 +80,11 @@ def _decode(raw: bytes) -> str:
 
 
 def _sniff(lines: list[str]) -> str:
-    # The data rows at the end of the file decide: metadata values may hold any character.
-    tail = lines[-_SNIFF_LINES:] or [""]
-    for delimiter in ("\t", ";"):
-        if all(delimiter in line for line in tail):
-            return delimiter
-    return ","
+    # The lines at the end (data rows) decide: metadata values may hold any character.
+    # On a tie ";" beats ",", since decimal-comma locales separate fields with ";".
+    tail = lines[-_SNIFF_LINES:]
+    counts = {d: sum(d in line for line in tail) for d in ("\t", ";", ",")}
+    return max(counts, key=counts.get)
 
 
 def parse_number(text: str, delimiter: str) -> float | None:
@@ -134,9 +134,7 @@ def data_column(
     return values
 
 
-def check_increasing(
-    time: np.ndarray, lines: list[int], column: str, path: str | Path
-) -> None:
+def check_increasing(time: np.ndarray, lines: list[int], column: str, path: str | Path) -> None:
     """Require strictly increasing time; name the first line where it repeats or decreases."""
     steps = np.diff(time)
     bad = np.flatnonzero(steps <= 0.0)

@@ -1,0 +1,332 @@
+r"""Numba kernel of the uniaxial endochronic-damage model (thesis Ch. 5.3, 5.4.1).
+
+The kernel is a pure function on flat float64 arrays so that a calibration can call it
+millions of times without Python overhead: it allocates a few length-N work arrays once per
+call and nothing inside the loop over load steps. Per step it takes one logarithm of
+:math:`\lambda_3` and one exponential per Ogden term; every other power of the stretch is a
+product of those (:math:`\lambda^{\alpha-2} = \lambda^\alpha/\lambda^2`,
+:math:`\lambda^{1-\alpha/2} = \lambda\,(\lambda^{\alpha})^{-1/2}`, …).
+
+History rows written by :func:`uniaxial_history` (``HISTORY_ROWS``): damage :math:`D`,
+intrinsic time :math:`z`, :math:`z_\mathrm{ref}`, scale function :math:`f(z)`,
+:math:`\phi` and :math:`\phi^\mathrm{max}`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+HISTORY_ROWS = ("damage", "z", "z_ref", "f", "phi", "phi_max")
+
+# Below exp(-40) the transient term of Eq. 5.27 is under 1e-17 of f: f is constant.
+_TRANSIENT_CUTOFF = 40.0
+_NEWTON_RTOL = 1e-10
+_NEWTON_MAXITER = 100
+
+
+@njit(cache=True, error_model="numpy")
+def solve_intrinsic_time_increment(dC, a, f_inf, beta_c, cutoff):
+    r"""Intrinsic time increment :math:`\Delta z` from the midpoint rule, Eq. 5.33.
+
+    Solves :math:`g(\Delta z) = \Delta z\, f(z_n + \Delta z/2) - |\Delta\bar{\mathbf C}| = 0`
+    by Newton's method from :math:`\Delta z_0 = |\Delta\bar{\mathbf C}|/f(z_n)`, kept inside
+    the bracket :math:`[|\Delta\bar{\mathbf C}|/\max(f_\infty, 1),
+    |\Delta\bar{\mathbf C}|/\min(f_\infty, 1)]` (f lies between 1 and :math:`f_\infty`)
+    with a bisection fallback.
+
+    Parameters
+    ----------
+    dC : float
+        :math:`|\bar{\mathbf C}_{n+1} - \bar{\mathbf C}_n| \ge 0` (Eq. 5.38).
+    a : float
+        :math:`z_n - z_{\mathrm{ref},n+1} \ge 0`.
+    f_inf : float
+        Saturation value :math:`c/(s - (s - 1)e^{-\beta_s z_\mathrm{ref}})` of Eq. 5.27.
+    beta_c : float
+        Rate parameter :math:`\beta_c`.
+    cutoff : float
+        :math:`\beta_c a` above which the transient term :math:`(f_\infty - 1)
+        e^{-\beta_c (z - z_\mathrm{ref})}` is below 1e-17 f, so that
+        :math:`\Delta z = |\Delta\bar{\mathbf C}|/f_\infty` exactly.
+
+    Notes
+    -----
+    .. math:: \Delta z \left[f_\infty - (f_\infty - 1)
+              e^{-\beta_c (z_n + \Delta z/2 - z_{\mathrm{ref},n+1})}\right]
+              - |\bar{\mathbf C}_{n+1} - \bar{\mathbf C}_n| = 0 \qquad (5.33)
+    """
+    if dC == 0.0:
+        return 0.0
+    x0 = beta_c * a
+    k = f_inf - 1.0
+    if x0 > cutoff or k == 0.0:
+        return dC / f_inf
+    kE = k * math.exp(-x0)
+    lo = dC / max(f_inf, 1.0)
+    hi = dC / min(f_inf, 1.0)
+    dz = dC / (f_inf - kE)
+    half_beta = 0.5 * beta_c
+    for _ in range(_NEWTON_MAXITER):
+        kq = kE * math.exp(-half_beta * dz)
+        F = f_inf - kq
+        g = dz * F - dC
+        if g == 0.0:
+            break
+        if g > 0.0:
+            hi = dz
+        else:
+            lo = dz
+        slope = F + dz * kq * half_beta
+        new = dz - g / slope
+        if not (slope > 0.0 and lo <= new <= hi):
+            new = 0.5 * (lo + hi)
+        if abs(new - dz) <= _NEWTON_RTOL * new:
+            return new
+        dz = new
+    return dz
+
+
+@njit(cache=True, error_model="numpy")
+def _integrate(
+    lam3,
+    mu,
+    alpha,
+    branch_mu,
+    branch_alpha,
+    gamma,
+    c,
+    s,
+    beta_c,
+    beta_s,
+    m,
+    p,
+    damage,
+    s0_elastic,
+    out,
+    history,
+    record,
+):
+    M = mu.shape[0]
+    N = branch_mu.shape[0]
+    P = branch_mu.shape[1]
+
+    # Constants: mu_ij (alpha_ij - 2) of the tangent C-bar (5.39), 1/(2 mu_j) (5.24),
+    # 1/(2 gamma_j) of the midpoint rule (5.31).
+    mu_am2 = np.empty((N, P))
+    inv_2mu = np.empty(N)
+    inv_2gamma = np.empty(N)
+    # State per branch: S-tilde (11, 33) and S_iso,j of the previous step (11, 33).
+    st11 = np.empty(N)
+    st33 = np.empty(N)
+    si11_old = np.empty(N)
+    si33_old = np.empty(N)
+    for j in range(N):
+        two_mu_j = 0.0
+        sum_mu = 0.0
+        for i in range(P):
+            mu_am2[j, i] = branch_mu[j, i] * (branch_alpha[j, i] - 2.0)
+            two_mu_j += branch_mu[j, i] * branch_alpha[j, i]
+            sum_mu += branch_mu[j, i]
+        inv_2mu[j] = 1.0 / two_mu_j
+        inv_2gamma[j] = 0.5 / gamma[j]
+        # S_iso,j(I) = sum_i mu_ij in both components (5.39 at lambda = 1).
+        si11_old[j] = sum_mu
+        si33_old[j] = sum_mu
+        st11[j] = sum_mu if s0_elastic else 0.0
+        st33[j] = st11[j]
+
+    # Virgin state at lambda_3 = 1: z = z_ref = 0, f_inf = c, phi_max = sqrt(3).
+    lam_old = 1.0
+    z = 0.0
+    z_ref = 0.0
+    f_inf = c
+    cutoff = _cutoff(f_inf)
+    phi_max = math.sqrt(3.0)
+    last_sign = 0.0
+
+    for n in range(lam3.shape[0]):
+        lam = lam3[n]
+        lam2 = lam * lam
+        inv_lam = 1.0 / lam
+        inv_lam2 = inv_lam * inv_lam
+
+        # Kinematics: phi (5.37) and |C_n+1 - C_n| (5.38); lambda_1 = lambda_3^-1/2 (5.35).
+        phi = math.sqrt(lam2 * lam2 + 2.0 * inv_lam2)
+        d11 = inv_lam - 1.0 / lam_old
+        d33 = lam2 - lam_old * lam_old
+        dC = math.sqrt(2.0 * d11 * d11 + d33 * d33)
+
+        dz = 0.0
+        if dC > 0.0:
+            # Reversal of phi (5.34), judged against the last nonzero increment so that a
+            # hold does not hide it. sign(phi_n+1 - phi_n) from the factorised difference
+            # phi'^2 - phi^2 = (l'^2 - l^2)(l'^2 + l^2 - 2/(l' l)^2), exact near lambda = 1.
+            prod = lam * lam_old
+            dphi = (lam - lam_old) * (lam2 + lam_old * lam_old - 2.0 / (prod * prod))
+            sign = 1.0 if dphi > 0.0 else (-1.0 if dphi < 0.0 else 0.0)
+            if sign * last_sign < 0.0:
+                z_ref = z
+                f_inf = c / (s - (s - 1.0) * math.exp(-beta_s * z_ref))
+                cutoff = _cutoff(f_inf)
+            if sign != 0.0:
+                last_sign = sign
+            dz = solve_intrinsic_time_increment(dC, z - z_ref, f_inf, beta_c, cutoff)
+        z += dz
+
+        # Damage (5.13, 5.15): D = 0 while phi = phi_max.
+        if phi > phi_max:
+            phi_max = phi
+        D = 0.0
+        if damage and phi < phi_max:
+            D = math.tanh((phi_max - phi) / m) ** p
+
+        # Elastic branch (5.39): S11_iso = lam * sum mu lam^-alpha/2, S33_iso = sum mu lam^alpha / lam^2.
+        L = math.log(lam)
+        b11 = 0.0
+        b33 = 0.0
+        for k in range(M):
+            t = math.exp(alpha[k] * L)
+            b11 += mu[k] / math.sqrt(t)
+            b33 += mu[k] * t
+        b11 *= lam
+        b33 *= inv_lam2
+
+        # Endochronic branches: S_iso,j and C-bar_j (5.39), S-tilde by the midpoint rule
+        # (5.31), inelastic stress (5.29).
+        for j in range(N):
+            a11 = 0.0
+            a33 = 0.0
+            c11 = 0.0
+            c33 = 0.0
+            for i in range(P):
+                t = math.exp(branch_alpha[j, i] * L)
+                r = 1.0 / math.sqrt(t)
+                a11 += branch_mu[j, i] * r
+                a33 += branch_mu[j, i] * t
+                c11 += mu_am2[j, i] * r
+                c33 += mu_am2[j, i] * t
+            si11 = lam * a11
+            si33 = inv_lam2 * a33
+            cb11 = lam2 * c11
+            cb33 = inv_lam2 * inv_lam2 * c33
+            h = dz * inv_2gamma[j]
+            st11[j] = ((1.0 - h) * st11[j] + si11 - si11_old[j]) / (1.0 + h)
+            st33[j] = ((1.0 - h) * st33[j] + si33 - si33_old[j]) / (1.0 + h)
+            si11_old[j] = si11
+            si33_old[j] = si33
+            b11 += si11 - inv_2mu[j] * cb11 * (si11 - st11[j])
+            b33 += si33 - inv_2mu[j] * cb33 * (si33 - st33[j])
+
+        # p_o = b11 / lam from S11 = 0 (5.40); sigma = -lam S33 with S33 = b33 - p_o / lam^2.
+        out[n] = (1.0 - D) * (b11 * inv_lam2 - lam * b33)
+
+        if record:
+            history[0, n] = D
+            history[1, n] = z
+            history[2, n] = z_ref
+            history[3, n] = f_inf - (f_inf - 1.0) * math.exp(-beta_c * (z - z_ref))
+            history[4, n] = phi
+            history[5, n] = phi_max
+        lam_old = lam
+
+
+@njit(cache=True)
+def _cutoff(f_inf):
+    k = abs(f_inf - 1.0)
+    if k == 0.0:
+        return 0.0
+    return math.log(k / min(f_inf, 1.0)) + _TRANSIENT_CUTOFF
+
+
+@njit(cache=True)
+def uniaxial_stress(
+    lam3, mu, alpha, branch_mu, branch_alpha, gamma, c, s, beta_c, beta_s, m, p, damage, s0_elastic, out
+):
+    r"""Nominal stress along a uniaxial stretch path (thesis Ch. 5.3–5.4.1), in place.
+
+    Parameters
+    ----------
+    lam3 : (n,) float64 ndarray
+        Axial stretches :math:`\lambda_{3,n} = 1 - \varepsilon_n > 0`. The material starts
+        virgin at :math:`\lambda_3 = 1`; the first increment runs from 1 to ``lam3[0]``.
+    mu, alpha : (M,) float64 ndarray
+        Elastic Ogden branch.
+    branch_mu, branch_alpha : (N, P) float64 ndarray
+        Endochronic branches (N may be 0).
+    gamma : (N,) float64 ndarray
+        Memory-kernel parameters.
+    c, s, beta_c, beta_s, m, p : float
+        Scale function (5.27) and damage (5.13) parameters.
+    damage : bool
+        Apply the damage factor (1 - D).
+    s0_elastic : bool
+        Start from :math:`\tilde{\mathbf S}_j(0) = \mathbf S^e_{\mathrm{iso},j}(\mathbf I)`
+        (:math:`\zeta_j(0) = 0`) instead of :math:`\tilde{\mathbf S}_j(0) = \mathbf 0`.
+    out : (n,) float64 ndarray
+        Receives the nominal stress :math:`\sigma_n = -\lambda_{3,n} S_{33,n}`, MPa,
+        compression positive.
+    """
+    _integrate(
+        lam3,
+        mu,
+        alpha,
+        branch_mu,
+        branch_alpha,
+        gamma,
+        c,
+        s,
+        beta_c,
+        beta_s,
+        m,
+        p,
+        damage,
+        s0_elastic,
+        out,
+        np.empty((0, 0)),
+        False,
+    )
+
+
+@njit(cache=True)
+def uniaxial_history(
+    lam3,
+    mu,
+    alpha,
+    branch_mu,
+    branch_alpha,
+    gamma,
+    c,
+    s,
+    beta_c,
+    beta_s,
+    m,
+    p,
+    damage,
+    s0_elastic,
+    out,
+    history,
+):
+    """As :func:`uniaxial_stress`, also filling ``history`` ((6, n) float64, rows
+    ``HISTORY_ROWS``) with D, z, z_ref, f(z), phi and phi_max after each step."""
+    _integrate(
+        lam3,
+        mu,
+        alpha,
+        branch_mu,
+        branch_alpha,
+        gamma,
+        c,
+        s,
+        beta_c,
+        beta_s,
+        m,
+        p,
+        damage,
+        s0_elastic,
+        out,
+        history,
+        True,
+    )

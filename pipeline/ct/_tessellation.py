@@ -1,0 +1,388 @@
+"""Cylindrical disc × sector × ring tessellation of a label volume (thesis Ch. 4.6, Fig. 4.20)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+import xarray as xr
+
+from pipeline._errors import InputError
+
+PHASES = ("pore", "binder", "sucrose", "aluminium")
+"""Phase names of labels 1 … 4 (DESIGN.md: 0 is outside the specimen)."""
+
+_SLAB = 32
+_MAP_TOLERANCE_VOX = 0.05
+
+
+@dataclass(frozen=True)
+class SpecimenAxis:
+    """Specimen axis as a straight line through the stack, in voxel index units.
+
+    Attributes
+    ----------
+    center_yx : (float, float)
+        Row and column of the axis in slice 0.
+    slope_yx : (float, float)
+        Change of row and column per slice (a tilt of θ gives a slope of tan θ).
+    """
+
+    center_yx: tuple[float, float]
+    slope_yx: tuple[float, float] = (0.0, 0.0)
+
+    def at(self, z: float) -> tuple[float, float]:
+        """Row and column of the axis in slice ``z``."""
+        return (
+            self.center_yx[0] + self.slope_yx[0] * z,
+            self.center_yx[1] + self.slope_yx[1] * z,
+        )
+
+    def as_dict(self) -> dict:
+        return {"center_yx": list(self.center_yx), "slope_yx": list(self.slope_yx)}
+
+
+def _as_axis(axis) -> SpecimenAxis | None:
+    if axis is None or isinstance(axis, SpecimenAxis):
+        return axis
+    values = np.asarray(axis, dtype=float).ravel()
+    if values.size == 2:
+        return SpecimenAxis((values[0], values[1]))
+    if values.size == 4:
+        return SpecimenAxis((values[0], values[1]), (values[2], values[3]))
+    raise InputError(
+        "axis: expected a SpecimenAxis, (row, column) or (row, column, row slope, column slope)"
+    )
+
+
+def slice_centroids(labels, *, slab: int = _SLAB) -> tuple[np.ndarray, np.ndarray]:
+    """Centroid (row, column) and area in voxels of ``labels > 0`` in every slice.
+
+    Parameters
+    ----------
+    labels : (Z, Y, X) array-like
+        Label volume or specimen mask, read slab by slab (``labels[z0:z1]``).
+
+    Returns
+    -------
+    centroids : (Z, 2) float ndarray
+        NaN for slices without specimen voxels.
+    areas : (Z,) int64 ndarray
+    """
+    nz, ny, nx = labels.shape
+    centroids = np.full((nz, 2), np.nan)
+    areas = np.zeros(nz, dtype=np.int64)
+    rows, cols = np.arange(ny, dtype=np.float64), np.arange(nx, dtype=np.float64)
+    for z0 in range(0, nz, slab):
+        block = np.asarray(labels[z0 : z0 + slab]) > 0
+        row_counts = block.sum(axis=2, dtype=np.int64)
+        col_counts = block.sum(axis=1, dtype=np.int64)
+        area = row_counts.sum(axis=1)
+        areas[z0 : z0 + block.shape[0]] = area
+        with np.errstate(invalid="ignore", divide="ignore"):
+            centroids[z0 : z0 + block.shape[0], 0] = row_counts @ rows / area
+            centroids[z0 : z0 + block.shape[0], 1] = col_counts @ cols / area
+    return centroids, areas
+
+
+def fit_axis(centroids: np.ndarray, *, max_iterations: int = 5) -> SpecimenAxis:
+    r"""Robust straight-line fit of the specimen axis through per-slice centroids.
+
+    Parameters
+    ----------
+    centroids : (Z, 2) float ndarray
+        Per-slice centroids from :func:`slice_centroids` (NaN rows are skipped).
+
+    Notes
+    -----
+    Least squares :math:`c(z) = c_0 + s z` for rows and columns, then slices whose
+    residual exceeds :math:`3 \times 1.4826\,\mathrm{MAD}` (e.g. a chipped edge, a slice
+    with a large surface pore) are dropped and the fit repeated.
+    """
+    z = np.arange(centroids.shape[0], dtype=float)
+    good = np.all(np.isfinite(centroids), axis=1)
+    if not np.any(good):
+        raise InputError("mask: expected specimen voxels in at least one slice, found none")
+    fit = np.zeros((2, 2))
+    for _ in range(max_iterations):
+        zg = z[good]
+        design = np.column_stack([np.ones_like(zg), zg]) if zg.size > 1 else np.ones((1, 1))
+        coef, *_ = np.linalg.lstsq(design, centroids[good], rcond=None)
+        fit = coef if coef.shape[0] == 2 else np.vstack([coef, np.zeros((1, 2))])
+        residual = np.linalg.norm(centroids - (fit[0] + np.outer(z, fit[1])), axis=1)
+        mad = np.median(residual[good]) * 1.4826
+        keep = good & (residual <= max(3.0 * mad, 0.5))
+        if keep.sum() < max(2, good.sum() // 2) or np.array_equal(keep, good):
+            break
+        good = keep
+    return SpecimenAxis((float(fit[0, 0]), float(fit[0, 1])), (float(fit[1, 0]), float(fit[1, 1])))
+
+
+@numba.njit(cache=True, parallel=True)
+def _element_map(ny, nx, cy, cx, sy, sx, ring_width, n_rings, n_sectors):
+    """Element index sector·n_rings + ring of every pixel of a slice (−1 beyond r_max)."""
+    out = np.empty((ny, nx), dtype=np.int32)
+    norm = 1.0 + sy * sy + sx * sx
+    two_pi = 2.0 * np.pi
+    for y in numba.prange(ny):
+        dy = y - cy
+        for x in range(nx):
+            dx = x - cx
+            # Perpendicular distance to the (tilted) axis line through (cy, cx) at this z.
+            along = sy * dy + sx * dx
+            r = np.sqrt(max(dy * dy + dx * dx - along * along / norm, 0.0))
+            ring = int(r / ring_width)
+            if ring >= n_rings:
+                out[y, x] = -1
+                continue
+            theta = np.arctan2(dy, dx)
+            if theta < 0.0:
+                theta += two_pi
+            sector = min(int(theta * n_sectors / two_pi), n_sectors - 1)
+            out[y, x] = sector * n_rings + ring
+    return out
+
+
+@numba.njit(cache=True, parallel=True)
+def _count_elements(labels, element_map, disc_of_slice, n_discs, n_elements, n_labels):
+    """Voxel counts per (disc, element, label) of a slab."""
+    nz, ny, nx = labels.shape
+    local = np.zeros((nz, n_elements, n_labels), dtype=np.int64)
+    for z in numba.prange(nz):
+        for y in range(ny):
+            for x in range(nx):
+                e = element_map[z, y, x] if element_map.shape[0] == nz else element_map[0, y, x]
+                label = labels[z, y, x]
+                if e >= 0 and label < n_labels:
+                    local[z, e, label] += 1
+    counts = np.zeros((n_discs, n_elements, n_labels), dtype=np.int64)
+    for z in range(nz):
+        counts[disc_of_slice[z]] += local[z]
+    return counts
+
+
+def radial_tessellation(
+    labels,
+    voxel_size_mm: float,
+    *,
+    n_discs: int = 3,
+    n_sectors: int = 20,
+    ring_width_mm: float = 0.6,
+    r_max_mm: float = 12.0,
+    axis=None,
+) -> xr.Dataset:
+    r"""Volume fraction of each phase per disc × sector × ring element (thesis Ch. 4.6).
+
+    Parameters
+    ----------
+    labels : (Z, Y, X) uint8 array-like
+        Label volume (0 outside, 1 pore, 2 binder, 3 sucrose, 4 aluminium) of the analysed
+        height: a numpy array or a lazily read stack supporting ``shape`` and
+        ``labels[z0:z1]``; read in slabs of 32 slices.
+    voxel_size_mm : float
+        Edge length of a (cubic) voxel in mm.
+    n_discs, n_sectors : int
+        Equal discs along the analysed height and equal angular sectors.
+    ring_width_mm, r_max_mm : float
+        Ring width and outer radius in mm; ``r_max_mm / ring_width_mm`` must be an integer.
+    axis : SpecimenAxis or sequence, optional
+        Specimen axis in voxel index units; by default fitted robustly through the
+        centroids of ``labels > 0`` per slice (:func:`fit_axis`), which follows an offset
+        and a small tilt.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``volume_fraction(phase, disc, sector, ring)``, ``mean_volume_fraction`` and
+        ``std_volume_fraction(phase, disc, ring)`` over sectors (sample standard deviation,
+        ddof = 1), ``element_volume_mm3(ring)``, ``specimen_voxels(disc, sector, ring)``,
+        ``coverage(disc, sector, ring)`` and the ring edges ``ring_edge_mm``.
+
+    Notes
+    -----
+    Disc :math:`d` holds slices :math:`\lfloor z\,n_d / Z \rfloor = d`; voxel
+    :math:`(z, y, x)` lies in ring :math:`i = \lfloor r / w \rfloor` and sector
+    :math:`j = \lfloor \theta\, n_s / 2\pi \rfloor`, with :math:`r` its perpendicular
+    distance from the axis line and :math:`\theta = \operatorname{atan2}(y - c_y, x - c_x)`
+    measured from the +column towards the +row direction. The nominal element volume
+
+    .. math:: V_i = \frac{\pi (r_i^2 - r_{i-1}^2)}{n_s} \frac{H}{n_d},
+              \quad r_i = i\,w, \quad H = Z\,\Delta
+
+    grows linearly with :math:`i` (:math:`V_i = \pi w^2 (2i - 1) H / (n_s n_d)`): for the
+    thesis geometry (:math:`H` = 9.54 mm, :math:`w` = 0.6 mm, 20 sectors, 3 discs) from
+    0.1798 mm³ (the thesis truncates this to 0.179 mm³) to 7.013 mm³. The volume fraction
+    of phase :math:`p` in an element is its voxel count over the element's specimen voxels
+    (labels 1–4); ``coverage`` is the specimen voxel volume over :math:`V_i` (below 1 where
+    the element reaches beyond the specimen).
+    """
+    if voxel_size_mm <= 0 or not np.isfinite(voxel_size_mm):
+        raise InputError(f"voxel_size_mm: expected a positive voxel size, got {voxel_size_mm}")
+    if n_discs < 1 or n_sectors < 1 or ring_width_mm <= 0 or r_max_mm <= 0:
+        raise InputError("tessellation: expected positive n_discs, n_sectors, ring width, r_max")
+    n_rings_float = r_max_mm / ring_width_mm
+    n_rings = int(round(n_rings_float))
+    if n_rings < 1 or abs(n_rings_float - n_rings) > 1e-9 * n_rings_float:
+        raise InputError(
+            f"tessellation: expected r_max_mm / ring_width_mm to be an integer, got "
+            f"{r_max_mm} / {ring_width_mm}"
+        )
+    if len(labels.shape) != 3:
+        raise InputError(f"labels: expected a (Z, Y, X) volume, got shape {labels.shape}")
+    nz, ny, nx = labels.shape
+    if nz < n_discs:
+        raise InputError(f"labels: expected at least {n_discs} slices, got {nz}")
+    axis = _as_axis(axis)
+    if axis is None:
+        axis = fit_axis(slice_centroids(labels)[0])
+
+    w = ring_width_mm / voxel_size_mm
+    r_max = n_rings * w
+    for z in (0, nz - 1):
+        cy, cx = axis.at(z)
+        if cy - r_max < -0.5 or cx - r_max < -0.5 or cy + r_max > ny - 0.5 or cx + r_max > nx - 0.5:
+            raise InputError(
+                f"tessellation: the r_max = {r_max_mm} mm circle about the specimen axis "
+                f"(row {cy:.1f}, column {cx:.1f} in slice {z}) leaves the {ny} x {nx} field "
+                "of view; expected the specimen centred in the image"
+            )
+
+    n_elements = n_sectors * n_rings
+    n_labels = len(PHASES) + 1
+    counts = np.zeros((n_discs, n_elements, n_labels), dtype=np.int64)
+    disc_of_slice = (np.arange(nz) * n_discs // nz).astype(np.int64)
+    sy, sx = axis.slope_yx
+    map_center = None
+    element_map = None
+    for z0 in range(0, nz, _SLAB):
+        block = np.ascontiguousarray(labels[z0 : z0 + _SLAB], dtype=np.uint8)
+        # One element map per slab unless the tilted axis moves by more than the tolerance.
+        c_first, c_last = np.array(axis.at(z0)), np.array(axis.at(z0 + block.shape[0] - 1))
+        if np.max(np.abs(c_last - c_first)) <= _MAP_TOLERANCE_VOX:
+            center = 0.5 * (c_first + c_last)
+            if map_center is None or np.max(np.abs(center - map_center)) > _MAP_TOLERANCE_VOX:
+                map_center = center
+                element_map = _element_map(
+                    ny, nx, center[0], center[1], sy, sx, w, n_rings, n_sectors
+                )[None]
+            maps = element_map
+        else:
+            maps = np.stack(
+                [
+                    _element_map(ny, nx, *axis.at(z), sy, sx, w, n_rings, n_sectors)
+                    for z in range(z0, z0 + block.shape[0])
+                ]
+            )
+            map_center = None
+        counts += _count_elements(
+            block, maps, disc_of_slice[z0 : z0 + block.shape[0]], n_discs, n_elements, n_labels
+        )
+
+    counts = counts.reshape(n_discs, n_sectors, n_rings, n_labels)
+    specimen = counts[..., 1:].sum(axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        fraction = counts[..., 1:] / specimen[..., None]
+    fraction = np.moveaxis(fraction, -1, 0)
+
+    edges = np.arange(n_rings + 1) * ring_width_mm
+    height = nz * voxel_size_mm
+    element_volume = np.pi * np.diff(edges**2) / n_sectors * height / n_discs
+    coverage = specimen * voxel_size_mm**3 / element_volume
+    disc_edges = np.array([np.flatnonzero(disc_of_slice == d)[[0, -1]] for d in range(n_discs)])
+
+    return _tessellation_dataset(
+        fraction, specimen, coverage, element_volume, edges, disc_edges, voxel_size_mm,
+        n_sectors, axis,
+    )
+
+
+def _tessellation_dataset(
+    fraction, specimen, coverage, element_volume, edges, disc_edges, voxel_size_mm, n_sectors,
+    axis,
+) -> xr.Dataset:
+    n_rings = element_volume.size
+    sector_width = 360.0 / n_sectors
+    valid = np.isfinite(fraction)
+    n_valid = valid.sum(axis=2)
+    masked = np.where(valid, fraction, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = masked.sum(axis=2) / n_valid
+        var = (np.where(valid, fraction - mean[:, :, None, :], 0.0) ** 2).sum(axis=2) / (
+            n_valid - 1
+        )
+    std = np.sqrt(np.where(n_valid > 1, var, np.nan))
+    dims4 = ("phase", "disc", "sector", "ring")
+    ds = xr.Dataset(
+        {
+            "volume_fraction": (
+                dims4,
+                fraction,
+                {"units": "1", "long_name": "volume fraction of the phase in the element"},
+            ),
+            "mean_volume_fraction": (
+                ("phase", "disc", "ring"),
+                mean,
+                {"units": "1", "long_name": "mean volume fraction over sectors"},
+            ),
+            "std_volume_fraction": (
+                ("phase", "disc", "ring"),
+                std,
+                {"units": "1", "long_name": "sample standard deviation over sectors (ddof=1)"},
+            ),
+            "element_volume_mm3": (
+                ("ring",),
+                element_volume,
+                {"units": "mm3", "long_name": "nominal element volume"},
+            ),
+            "specimen_voxels": (
+                ("disc", "sector", "ring"),
+                specimen,
+                {"units": "1", "long_name": "specimen voxels (labels 1-4) in the element"},
+            ),
+            "coverage": (
+                ("disc", "sector", "ring"),
+                coverage,
+                {"units": "1", "long_name": "specimen voxel volume over nominal element volume"},
+            ),
+        },
+        coords={
+            "phase": ("phase", list(PHASES), {"long_name": "phase"}),
+            "disc": ("disc", np.arange(len(disc_edges)), {"long_name": "disc index from slice 0"}),
+            "sector": ("sector", np.arange(n_sectors), {"long_name": "angular sector index"}),
+            "ring": ("ring", np.arange(1, n_rings + 1), {"long_name": "ring index from the axis"}),
+            "ring_edge_mm": (
+                "ring_edge",
+                edges,
+                {"units": "mm", "long_name": "ring edge radius"},
+            ),
+            "ring_center_mm": (
+                "ring",
+                0.5 * (edges[:-1] + edges[1:]),
+                {"units": "mm", "long_name": "ring mid radius"},
+            ),
+            "sector_start_deg": (
+                "sector",
+                np.arange(n_sectors) * sector_width,
+                {"units": "degree", "long_name": "sector start angle from the +column axis"},
+            ),
+            "disc_first_slice": (
+                "disc",
+                disc_edges[:, 0],
+                {"units": "1", "long_name": "first slice of the disc"},
+            ),
+            "disc_last_slice": (
+                "disc",
+                disc_edges[:, 1],
+                {"units": "1", "long_name": "last slice of the disc"},
+            ),
+        },
+        attrs={
+            "title": "radial tessellation of a micro-CT label volume (thesis Ch. 4.6)",
+            "voxel_size_mm": float(voxel_size_mm),
+            "axis_center_yx": [float(v) for v in axis.center_yx],
+            "axis_slope_yx": [float(v) for v in axis.slope_yx],
+            "Conventions": "CF-1.8",
+        },
+    )
+    return ds

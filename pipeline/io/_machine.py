@@ -1,0 +1,234 @@
+"""MTS TestSuite and Instron Bluehill CSV exports: the layout both machines write.
+
+An export is a block of metadata rows (``"Key","Value"`` pairs, or a one-cell title such
+as ``"Results Table 1"`` followed by the rows of that table), one row of column names,
+the units (a units row such as ``"sec","mm","kN"`` or ``"(s)","(mm)","(N)"``, or the unit
+in each name, ``"Load (N)"``) and the data rows. MTS writes bare units in a units row;
+Bluehill puts them in parentheses, in the names or in a units row. Both export the
+machine's sign convention, tension positive.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+
+from pipeline._errors import InputError
+from pipeline.io._delimited import Rows, check_increasing, data_column, parse_number
+from pipeline.io._provenance import atomic_path
+from pipeline.io._units import spelled, unit_factor
+
+QUANTITIES = ("time", "displacement", "force")
+
+#: Column names (case-insensitive, unit annotation removed) in order of preference.
+ALIASES = {
+    "time": ("time", "running time", "elapsed time", "test time", "total time"),
+    "displacement": (
+        "crosshead",
+        "crosshead displacement",
+        "axial displacement",
+        "displacement",
+        "extension",
+    ),
+    "force": ("force", "axial force", "load", "axial load"),
+}
+
+_NAME_UNIT = re.compile(r"(?P<base>.*?)\s*[(\[]\s*(?P<unit>[^)\]]*?)\s*[)\]]\s*")
+
+Metadata = dict[str, str | list[list[str]]]
+
+
+@dataclass(frozen=True)
+class Table:
+    """The three data columns of a test file, converted to s, mm and N.
+
+    ``values`` keep the file's sign convention; ``units`` and ``columns`` are the unit
+    and the column name of each quantity as found in the file; ``style`` is the export
+    layout found ("mts": bare units row, "bluehill": parenthesised units).
+    """
+
+    values: dict[str, np.ndarray]
+    units: dict[str, str]
+    columns: dict[str, str]
+    metadata: Metadata
+    style: str
+
+
+def split_name(name: str) -> tuple[str, str | None]:
+    """``"Load (kN)"`` -> ``("load", "kN")``; the base is lower-case with single spaces."""
+    match = _NAME_UNIT.fullmatch(name)
+    base, unit = (match["base"], match["unit"]) if match else (name, None)
+    return " ".join(base.lower().split()), unit
+
+
+def _locate(fields: Sequence[str]) -> dict[str, int]:
+    bases = [split_name(field)[0] for field in fields]
+    found = {}
+    for quantity, aliases in ALIASES.items():
+        for alias in aliases:
+            if alias in bases:
+                found[quantity] = bases.index(alias)
+                break
+    return found
+
+
+def find_header(rows: Rows) -> int | None:
+    """Index in ``rows.rows`` of the column-name row: the first naming two quantities."""
+    for k, (_, fields) in enumerate(rows.rows):
+        if len(_locate(fields)) >= 2:
+            return k
+    return None
+
+
+def read_machine(rows: Rows) -> Table:
+    """Read the metadata, column names, units and data of an MTS or Bluehill export."""
+    k = find_header(rows)
+    if k is None:
+        raise InputError(
+            "unrecognised format: no row of column names with time, displacement and force "
+            'columns (expected e.g. "Time","Crosshead","Force" or time_s,displacement_mm,'
+            "force_N)",
+            rows.path,
+        )
+    line, names = rows.rows[k]
+    index = _locate(names)
+    for quantity in QUANTITIES:
+        if quantity not in index:
+            raise InputError(
+                f"line {line}: no {quantity} column among {[n for n in names if n]}; "
+                f"expected one of {[a.title() for a in ALIASES[quantity]]}",
+                rows.path,
+            )
+    after = rows.rows[k + 1 :]
+    unit_cells = None
+    if after and all(
+        parse_number(_cell(after[0][1], i), rows.delimiter) is None for i in index.values()
+    ):
+        unit_cells = after[0][1]
+        after = after[1:]
+    if not after:
+        raise InputError(f"no data rows after the column names on line {line}", rows.path)
+
+    values, units, columns, parenthesised = {}, {}, {}, False
+    for quantity, i in index.items():
+        column = names[i]
+        named = split_name(column)[1]
+        cell = _cell(unit_cells, i) if unit_cells is not None else ""
+        unit = cell.strip("()[] ") or named
+        if unit is None:
+            raise InputError(
+                f"line {line}: no unit for column {column!r} (expected a units row such as "
+                '"sec","mm","N" or the unit in the name such as "Time (s)")',
+                rows.path,
+            )
+        if named is not None and cell and unit != named:
+            raise InputError(
+                f"column {column!r} names unit {named!r} but the units row says {cell!r}",
+                rows.path,
+            )
+        parenthesised |= named is not None or cell.startswith(("(", "["))
+        factor = unit_factor(quantity, unit, column, rows.path)
+        values[quantity] = factor * data_column(rows, after, i, column)
+        units[quantity], columns[quantity] = unit, column
+    check_increasing(values["time"], [n for n, _ in after], columns["time"], rows.path)
+    style = "bluehill" if parenthesised else "mts"
+    return Table(values, units, columns, parse_metadata(rows.rows[:k]), style)
+
+
+def _cell(fields: Sequence[str] | None, i: int) -> str:
+    return fields[i] if fields is not None and i < len(fields) else ""
+
+
+def parse_metadata(rows: Sequence[tuple[int, list[str]]]) -> Metadata:
+    """Metadata block: ``key: value`` pairs, and one-cell titles owning the rows after them.
+
+    A key loses a trailing colon; a value of several cells is joined with spaces
+    (``"Diameter","25.4","mm"`` -> ``"25.4 mm"``). The rows after a title such as
+    ``"Results Table 1"`` are kept as lists of cells under that title.
+    """
+    metadata: Metadata = {}
+    table = None
+    for _, fields in rows:
+        cells = list(fields)
+        while cells and not cells[-1]:
+            cells.pop()
+        if len(cells) == 1:
+            table = metadata[cells[0].rstrip(": ")] = []
+        elif table is not None:
+            table.append(cells)
+        else:
+            metadata[cells[0].rstrip(": ")] = " ".join(cell for cell in cells[1:] if cell)
+    return metadata
+
+
+def write_machine(
+    path: str | Path | TextIO,
+    data: Sequence[np.ndarray],
+    *,
+    names: Sequence[str],
+    units: Sequence[str],
+    metadata: Mapping[str, str | Sequence[Sequence[str]]] | None,
+    sign: float,
+    delimiter: str,
+    style: str,
+) -> None:
+    """Write an export of ``style`` "mts", "bluehill" (units row) or "bluehill-inline".
+
+    ``data`` are time (s), displacement (mm) and force (N) in compax convention; they are
+    written in ``units`` and multiplied by ``sign`` (-1 for the machine convention), with
+    10 significant digits.
+    """
+    for quantity, name in zip(QUANTITIES, names, strict=True):
+        if split_name(name)[0] not in ALIASES[quantity]:
+            raise ValueError(f"{name!r} is not a {quantity} column name: use one of {ALIASES}")
+    scales = (1.0, sign, sign)
+    columns = [
+        scale * checked_array(values, quantity) / unit_factor(quantity, unit, quantity)
+        for quantity, values, unit, scale in zip(QUANTITIES, data, units, scales, strict=True)
+    ]
+    if len({c.shape for c in columns}) != 1:
+        raise ValueError("time, displacement and force must have one length")
+
+    units = [spelled(unit) for unit in units]
+    lines = []
+    for key, value in (metadata or {}).items():
+        if isinstance(value, str):
+            lines.append([_quote(key), _quote(value)])
+        else:
+            lines.append([_quote(key)])
+            lines.extend([_quote(cell) for cell in row] for row in value)
+    if style == "bluehill-inline":
+        lines.append([_quote(f"{name} ({unit})") for name, unit in zip(names, units, strict=True)])
+    else:
+        lines.append([_quote(name) for name in names])
+        wrap = "({})" if style == "bluehill" else "{}"
+        lines.append([_quote(wrap.format(unit)) for unit in units])
+    number = _quote if style.startswith("bluehill") else str  # Bluehill quotes numbers too
+    lines.extend([number(format(v, ".10g")) for v in row] for row in zip(*columns, strict=True))
+    emit(path, "".join(delimiter.join(cells) + "\r\n" for cells in lines))
+
+
+def emit(path: str | Path | TextIO, text: str) -> None:
+    """Write ``text`` to a writable text stream, or atomically to a UTF-8 file."""
+    if hasattr(path, "write"):
+        path.write(text)
+        return
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8", newline="")
+
+
+def checked_array(values, quantity: str) -> np.ndarray:
+    """``values`` as a finite 1-D float64 array (writers refuse what readers would refuse)."""
+    array = np.asarray(values, dtype=np.float64)
+    if array.ndim != 1 or not np.all(np.isfinite(array)):
+        raise ValueError(f"{quantity} must be a 1-D array of finite numbers")
+    return array
+
+
+def _quote(text: str) -> str:
+    return '"' + str(text).replace('"', '""') + '"'
