@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.compax-installed
 CORES  ?= all
 
-.PHONY: setup demo test bench lint clean
+.PHONY: setup demo test bench lint screenshot clean
 
 # (Re)install when pyproject.toml changes; the stamp keeps repeated runs fast.
 $(STAMP): pyproject.toml
@@ -32,6 +32,14 @@ bench: setup
 lint: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+
+# Render the report in headless Chromium (Debian package `chromium`) to look at it.
+screenshot:
+	chromium --headless --no-sandbox --disable-gpu --disable-background-networking \
+		--disable-component-update --disable-sync --no-first-run --hide-scrollbars \
+		--window-size=1280,6000 --screenshot=$(CURDIR)/results/report-screenshot.png \
+		file://$(CURDIR)/results/report/index.html
+	@echo "Screenshot: $(CURDIR)/results/report-screenshot.png"
 
 clean:
 	rm -rf results .snakemake resources/demo

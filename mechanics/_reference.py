@@ -82,7 +82,7 @@ def reference_history(
     out: dict[str, list[float]] = {
         key: [] for key in ("stress", "damage", "z", "z_ref", "f", "phi", "phi_max")
     }
-    for lam in lam3:
+    for lam in map(float, lam3):
         phi = math.sqrt(lam**4 + 2.0 / lam**2)  # (5.37)
         dC = math.sqrt(2.0 * (1.0 / lam - 1.0 / lam_prev) ** 2 + (lam**2 - lam_prev**2) ** 2)
         if dC > 0.0:

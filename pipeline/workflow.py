@@ -16,7 +16,7 @@ from typing import Any
 import pandas as pd
 
 from pipeline._errors import InputError
-from pipeline.config import check_unique_ids
+from pipeline.config import SHEETS, check_unique_ids, read_sheet
 
 
 def compax(args: Sequence[Any], log: str | Path) -> None:
@@ -39,26 +39,23 @@ def compax(args: Sequence[Any], log: str | Path) -> None:
 
 
 def read_validated_sheet(
-    path: str | Path, schema: str, id_column: str, validate: Callable[..., Any]
+    path: str | Path, schema: str, sheet: str, validate: Callable[..., Any]
 ) -> pd.DataFrame:
     """Read a TSV sheet and validate it with Snakemake's ``validate``.
 
-    Snakemake reports the failing row by its position only; this wraps its error so the
-    message names the file, the row id and the field.
+    Snakemake reports a failing row by its position only; on failure the sheet is
+    checked again by :func:`pipeline.config.read_sheet` against the same schema, whose
+    error names the file, the row id and the field.
     """
+    id_column = SHEETS[sheet][1]
     try:
         frame = pd.read_csv(path, sep="\t", dtype={id_column: str})
     except FileNotFoundError:
         raise InputError("file not found", path) from None
     try:
         validate(frame, schema)
-    except Exception as error:  # snakemake.exceptions.WorkflowError wrapping jsonschema's
-        cause = next((a for a in getattr(error, "args", ()) if hasattr(a, "absolute_path")), None)
-        if cause is None:
-            raise
-        field = ".".join(map(str, cause.absolute_path)) or "(row)"
-        row = str(error.args[0]).split("row ", 1)[-1].split(" ", 1)[0]
-        row_id = frame[id_column].iloc[int(row)] if row.isdigit() else row
-        raise InputError(f"row '{row_id}': field '{field}': {cause.message}", path) from None
+    except Exception:  # snakemake's WorkflowError; explain it, or re-raise as it is
+        read_sheet(path, sheet)
+        raise
     check_unique_ids(frame, id_column, path)
     return frame.set_index(id_column, drop=False)

@@ -147,19 +147,21 @@ def _cell(fields: Sequence[str] | None, i: int) -> str:
 def parse_metadata(rows: Sequence[tuple[int, list[str]]]) -> Metadata:
     """Metadata block: ``key: value`` pairs, and one-cell titles owning the rows after them.
 
-    A key loses a trailing colon; a value of several cells is joined with spaces
-    (``"Diameter","25.4","mm"`` -> ``"25.4 mm"``). The rows after a title such as
-    ``"Results Table 1"`` are kept as lists of cells under that title.
+    A row of a single field is a title (``"Results Table 1"``); the rows after it are kept
+    as lists of cells (trailing empty cells dropped) under that title. Any other row is a
+    pair: the key loses a trailing colon, a value of several cells is joined with spaces
+    (``"Diameter","25.4","mm"`` -> ``"25.4 mm"``).
     """
     metadata: Metadata = {}
     table = None
     for _, fields in rows:
+        if len(fields) == 1:
+            table = metadata[fields[0].rstrip(": ")] = []
+            continue
         cells = list(fields)
         while cells and not cells[-1]:
             cells.pop()
-        if len(cells) == 1:
-            table = metadata[cells[0].rstrip(": ")] = []
-        elif table is not None:
+        if table is not None:
             table.append(cells)
         else:
             metadata[cells[0].rstrip(": ")] = " ".join(cell for cell in cells[1:] if cell)
@@ -195,13 +197,14 @@ def write_machine(
         raise ValueError("time, displacement and force must have one length")
 
     units = [spelled(unit) for unit in units]
-    lines = []
-    for key, value in (metadata or {}).items():
-        if isinstance(value, str):
-            lines.append([_quote(key), _quote(value)])
-        else:
+    # Pairs first: a row after a titled table would be read as a row of that table.
+    metadata = dict(metadata or {})
+    pairs = {key: value for key, value in metadata.items() if isinstance(value, str)}
+    lines = [[_quote(key), _quote(value)] for key, value in pairs.items()]
+    for key, rows in metadata.items():
+        if key not in pairs:
             lines.append([_quote(key)])
-            lines.extend([_quote(cell) for cell in row] for row in value)
+            lines.extend([_quote(cell) for cell in row] for row in rows)
     if style == "bluehill-inline":
         lines.append([_quote(f"{name} ({unit})") for name, unit in zip(names, units, strict=True)])
     else:

@@ -1,0 +1,26 @@
+"""Endochronic-damage constitutive model of particle-binder composites (thesis Ch. 5, 6).
+
+Finite-deformation Ogden elasticity, yield-surface-free endochronic plasticity with a
+fading-memory scale function, and discontinuous isotropic damage, integrated for
+uniaxial, incompressible, unconfined loading (Ch. 5.3–5.4.1). Published parameter sets
+are in :mod:`mechanics.presets`.
+"""
+
+from mechanics import presets
+from mechanics._functions import damage_variable, deformation_measure, scale_function
+from mechanics._parameters import EndochronicParameters
+from mechanics._paths import cyclic_path, strain_path
+from mechanics._uniaxial import UniaxialHistory, simulate_uniaxial, simulate_uniaxial_history
+
+__all__ = [
+    "EndochronicParameters",
+    "UniaxialHistory",
+    "cyclic_path",
+    "damage_variable",
+    "deformation_measure",
+    "presets",
+    "scale_function",
+    "simulate_uniaxial",
+    "simulate_uniaxial_history",
+    "strain_path",
+]

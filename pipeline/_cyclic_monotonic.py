@@ -1,0 +1,259 @@
+"""Monotonic and loading-unloading reductions: ultimate strength, residual strain, toe."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pipeline._cyclic_signal import as_curve, initial_loading_end, noise_sigma
+from pipeline._errors import InputError
+
+ULTIMATE_DROP_FRACTION = 0.01
+"""Default confirming drop of the ultimate strength, as a fraction of the maximum stress."""
+
+ULTIMATE_DROP_NOISE_FACTOR = 5.0
+"""The default confirming drop is at least this many stress-noise standard deviations."""
+
+RESIDUAL_NOISE_FACTOR = 3.0
+"""Default zero-stress tolerance of the residual strain, in stress-noise deviations."""
+
+TOE_WINDOW_FRACTION = 0.05
+"""Local-slope window of the toe detection, as a fraction of the initial loading samples."""
+
+TOE_LINEAR_FRACTION = 0.9
+"""Windows with a slope of at least this fraction of the steepest form the linear region."""
+
+
+def ultimate_strength(strain, stress, *, drop: float | None = None) -> tuple[float, float]:
+    r"""Ultimate compressive strength of a monotonic test and the strain at which it occurs.
+
+    Parameters
+    ----------
+    strain : (n,) array_like of float
+        Nominal strain, compression positive.
+    stress : (n,) array_like of float
+        Nominal stress (MPa), compression positive.
+    drop : float, optional
+        Stress drop (MPa) below the running maximum that confirms the maximum as the
+        ultimate strength. Default: the larger of 1 % of the maximum stress and five times
+        the stress noise (estimated from second differences).
+
+    Returns
+    -------
+    (float, float)
+        ``(sigma_ultimate_MPa, strain_at_ultimate)``; ``(nan, nan)`` when the stress never
+        drops by ``drop`` on the loading path (still rising or flowing at the end of the
+        test, like 85-30 within 30 %, Ch. 4.3).
+
+    Notes
+    -----
+    Only the loading path counts (up to the first strain reversal, else the maximum
+    strain), so that the unloading of a test is not mistaken for softening. With the
+    running maximum :math:`M_k = \max_{j \le k} \sigma_j`, the first sample :math:`k^*`
+    with :math:`M_k - \sigma_k > \Delta` confirms the ultimate strength
+
+    .. math:: \sigma_\mathrm{ultimate} = \max_{j < k^*} \sigma_j, \qquad
+              \epsilon_\mathrm{ultimate} = \epsilon_{\arg\max_{j < k^*} \sigma_j}
+
+    (the first sample attaining the maximum).
+    """
+    strain, stress = as_curve(strain, stress)
+    if strain.size < 2:
+        return float("nan"), float("nan")
+    loading = stress[: initial_loading_end(strain) + 1]
+    if drop is None:
+        drop = max(
+            ULTIMATE_DROP_FRACTION * float(loading.max()),
+            ULTIMATE_DROP_NOISE_FACTOR * noise_sigma(loading),
+        )
+    drop = float(drop)
+    if not (np.isfinite(drop) and drop > 0.0):
+        raise InputError(f"drop: expected a positive stress (MPa), got {drop!r}")
+    below = np.flatnonzero(np.maximum.accumulate(loading) - loading > drop)
+    if below.size == 0:
+        return float("nan"), float("nan")
+    k = int(np.argmax(loading[: below[0]]))
+    return float(loading[k]), float(strain[k])
+
+
+def residual_strain(strain, stress, *, stress_tol: float | None = None) -> float:
+    r"""Residual strain of a loading-unloading test: where unloading reaches zero stress.
+
+    Parameters
+    ----------
+    strain : (n,) array_like of float
+        Nominal strain, compression positive.
+    stress : (n,) array_like of float
+        Nominal stress (MPa), compression positive.
+    stress_tol : float, optional
+        Stress (MPa) regarded as zero (load-cell resolution). Default: three times the
+        stress noise estimated from second differences (0 for noise-free data).
+
+    Returns
+    -------
+    float
+        The residual strain; ``nan`` if the unloading branch never comes down to
+        ``stress_tol`` (the test was stopped under load).
+
+    Notes
+    -----
+    The unloading branch starts at the first strain peak (the end of the loading path).
+    Its first sample :math:`k` with :math:`\sigma_k \le \sigma_\mathrm{tol}` and the
+    sample before bracket the return to zero stress; the strain is interpolated linearly
+    to the level :math:`\sigma_\mathrm{tol}`:
+
+    .. math:: \epsilon_\mathrm{res} = \epsilon_{k-1} + (\sigma_\mathrm{tol} - \sigma_{k-1})
+              \frac{\epsilon_k - \epsilon_{k-1}}{\sigma_k - \sigma_{k-1}}
+
+    The thesis reads this strain off Figs 4.8-4.9 (1 % for 85-00, 2 % for 85-15) as the
+    lower bound of the minimum cyclic strain level (Ch. 4.3).
+    """
+    strain, stress = as_curve(strain, stress)
+    if strain.size < 2:
+        return float("nan")
+    tol = RESIDUAL_NOISE_FACTOR * noise_sigma(stress) if stress_tol is None else stress_tol
+    tol = float(tol)
+    if not (np.isfinite(tol) and tol >= 0.0):
+        raise InputError(f"stress_tol: expected a non-negative stress (MPa), got {tol!r}")
+    peak = initial_loading_end(strain)
+    if stress[peak] <= tol:
+        raise InputError(
+            f"stress_MPa: expected a loaded specimen at the maximum strain (sample {peak}), "
+            f"got {stress[peak]:g} MPa"
+        )
+    free = np.flatnonzero(stress[peak + 1 :] <= tol)
+    if free.size == 0:
+        return float("nan")
+    k = peak + 1 + int(free[0])
+    e0, e1, s0, s1 = strain[k - 1], strain[k], stress[k - 1], stress[k]
+    return float(e0 + (tol - s0) * (e1 - e0) / (s1 - s0))
+
+
+def _window_slopes(x: np.ndarray, y: np.ndarray, w: int) -> np.ndarray:
+    """Least-squares slope dy/dx of every run of ``w`` consecutive samples."""
+
+    def window_sum(v: np.ndarray) -> np.ndarray:
+        c = np.concatenate(([0.0], np.cumsum(v)))
+        return c[w:] - c[:-w]
+
+    sx, sy = window_sum(x), window_sum(y)
+    sxx, sxy = window_sum(x * x), window_sum(x * y)
+    den = w * sxx - sx * sx
+    slopes = np.full(den.shape, -np.inf)
+    ok = den > 1e-12 * np.maximum(w * sxx, np.finfo(float).tiny)
+    slopes[ok] = (w * sxy[ok] - sx[ok] * sy[ok]) / den[ok]
+    return slopes
+
+
+def detect_toe(strain, stress) -> float:
+    r"""Machine-specimen mating offset: strain intercept of the initial linear loading.
+
+    Parameters
+    ----------
+    strain : (n,) array_like of float
+        Nominal strain, compression positive, starting at the first contact.
+    stress : (n,) array_like of float
+        Nominal stress (MPa), compression positive.
+
+    Returns
+    -------
+    float
+        Toe offset :math:`\epsilon_o \ge 0`; 0 when the extrapolated line meets zero stress
+        at or before the first sample (no toe).
+
+    Notes
+    -----
+    The initial nonlinear response up to about 3 % strain is the gradual mating of
+    platen and specimen (Ch. 4.3, 4.4.1; compensated as an offset in Ch. 5.4.2). On the
+    first loading path (up to the first strain reversal):
+
+    1. the local slope :math:`E_j` is the least-squares slope over windows of 5 % of the
+       samples (at least 5);
+    2. the steepest window and the contiguous windows around it with
+       :math:`E_j \ge 0.9 \max_j E_j` form the quasi-linear region;
+    3. a straight line :math:`\sigma = E (\epsilon - \epsilon_o)` fitted to the centres of
+       those windows gives the offset :math:`\epsilon_o` (the tangent at the steepest
+       point, averaged over the region to be robust to noise).
+
+    A response that steepens all the way (no linear region after the toe) has its
+    steepest point at the end of loading; the tangent there would overstate the toe, as
+    with any tangent construction (cf. ASTM D695 toe compensation).
+    """
+    strain, stress = as_curve(strain, stress)
+    end = initial_loading_end(strain) + 1
+    e, s = strain[:end], stress[:end]
+    if e.size < 10:
+        raise InputError(
+            f"strain_1: expected at least 10 samples on the first loading path, got {e.size}"
+        )
+    # 1. local slopes
+    w = max(5, int(TOE_WINDOW_FRACTION * e.size))
+    slopes = _window_slopes(e, s, w)
+    steepest = int(np.argmax(slopes))
+    if not slopes[steepest] > 0.0:
+        raise InputError("stress_MPa: expected the stress to rise on the first loading path")
+    # 2. quasi-linear region around the steepest window
+    linear = slopes >= TOE_LINEAR_FRACTION * slopes[steepest]
+    first = steepest - int(np.argmin(linear[steepest::-1])) + 1 if not linear.all() else 0
+    if first < 0 or not linear[: steepest + 1].all() and linear[first - 1]:
+        first = 0
+    first = _run_start(linear, steepest)
+    last = _run_end(linear, steepest)
+    centres = np.arange(first, last + 1) + w // 2
+    if centres.size < 2:
+        centres = np.arange(steepest, steepest + w)
+    # 3. line through the region
+    slope, intercept = np.polyfit(e[centres], s[centres], 1)
+    return max(float(-intercept / slope), 0.0)
+
+
+def _run_start(mask: np.ndarray, i: int) -> int:
+    """First index of the run of True values of ``mask`` that contains ``i``."""
+    false = np.flatnonzero(~mask[: i + 1])
+    return int(false[-1]) + 1 if false.size else 0
+
+
+def _run_end(mask: np.ndarray, i: int) -> int:
+    """Last index of the run of True values of ``mask`` that contains ``i``."""
+    false = np.flatnonzero(~mask[i:])
+    return i + int(false[0]) - 1 if false.size else mask.size - 1
+
+
+def compensate_toe(strain, stress, offset: float) -> tuple[np.ndarray, np.ndarray]:
+    r"""Remove the mating toe: shift the strain by the offset and zero the toe samples.
+
+    Parameters
+    ----------
+    strain : (n,) array_like of float
+        Nominal strain, compression positive.
+    stress : (n,) array_like of float
+        Nominal stress (MPa), compression positive.
+    offset : float
+        Toe offset :math:`\epsilon_o \ge 0` (e.g. from :func:`detect_toe`).
+
+    Returns
+    -------
+    (strain, stress) : two (n,) float64 ndarray
+        :math:`\epsilon - \epsilon_o` and the stress; the samples of the toe (before the
+        strain first reaches :math:`\epsilon_o`) are set to zero strain and zero stress.
+        The length is kept, so the arrays stay aligned with time and the other channels.
+
+    Notes
+    -----
+    The model strain of the calibration is :math:`\epsilon - \epsilon_o` (Ch. 5.4.2). The
+    load carried during the mating is an artefact of the platen contact and is discarded
+    with the toe; it contributes nothing to the dissipated energy afterwards.
+    """
+    strain, stress = as_curve(strain, stress)
+    offset = float(offset)
+    if not (np.isfinite(offset) and offset >= 0.0):
+        raise InputError(f"toe_offset_1: expected a non-negative strain, got {offset!r}")
+    reached = np.flatnonzero(strain >= offset)
+    if reached.size == 0:
+        raise InputError(
+            f"toe_offset_1: offset {offset:g} exceeds the largest strain {strain.max():g}"
+        )
+    toe = int(reached[0])
+    shifted, load = strain - offset, stress.copy()
+    shifted[:toe] = 0.0
+    load[:toe] = 0.0
+    return shifted, load

@@ -1,0 +1,327 @@
+"""Synthetic micro-CT phantoms of mock PBX cylinders with ground-truth labels.
+
+A phantom is a cylinder (optionally offset and tilted) of polydisperse, angular sucrose
+grains (106–355 µm), aluminium spheres around 25 µm and spherical pores, with binder
+filling the rest (labels per DESIGN.md: 0 outside, 1 pore, 2 binder, 3 sucrose,
+4 aluminium). Its image adds what a Skyscan/NRecon reconstruction shows: gray level by
+phase, partial-volume blur, cupping (beam hardening), ring artifacts about the rotation
+axis and noise, mapped through a contrast window to 8 bit. Structure and imaging have
+separate seeds, so a "re-scan" of an unchanged specimen is the same labels with a new
+noise seed. Everything is deterministic by seed.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+PHASE_LABELS = {"pore": 1, "binder": 2, "sucrose": 3, "aluminium": 4}
+
+DEFAULT_GRAY = {"air": 8.0, "pore": 8.0, "binder": 70.0, "sucrose": 150.0, "aluminium": 245.0}
+
+
+@dataclass(frozen=True)
+class PhantomSpec:
+    """Geometry, microstructure and imaging settings of a phantom.
+
+    Attributes
+    ----------
+    shape : (int, int, int)
+        Stack shape (slices, rows, columns).
+    voxel_size_um : float
+        Cubic voxel edge in µm.
+    diameter_mm : float
+        Specimen diameter.
+    fractions : mapping phase → float
+        Target volume fractions of pore, binder, sucrose, aluminium inside the cylinder
+        (e.g. from ``pipeline.formulation.volume_fractions``).
+    sucrose_size_um, pore_diameter_um : (float, float)
+        Size ranges (uniform) of sucrose grains and pores.
+    aluminium_diameter_um : float
+        Diameter of the aluminium spheres.
+    core_enrichment : float
+        Sucrose fraction at the axis minus the mean (absolute), with the area-weighted
+        profile f(r) = f̄ + e (1 − 2 r²/R²) so that the mean is unchanged; mimics the
+        core densification after loading.
+    offset_yx : (float, float)
+        Axis offset from the image centre (rows, columns) in voxels.
+    tilt_yx : (float, float)
+        Axis slope (rows, columns per slice).
+    gray : mapping
+        Gray level (8-bit scale) of air and of each phase before blur and noise.
+    blur_sigma_vox, noise_sigma, cupping, ring_amplitude : float
+        Partial-volume blur (Gaussian σ in voxels), Gaussian noise σ (gray levels),
+        cupping depth at the axis (gray levels) and ring artifact amplitude.
+    n_rings : int
+        Number of ring artifacts (at random radii about the image centre).
+    contrast : (float, float)
+        Gray values mapped to 0 and 255.
+    seed : int
+        Structure seed.
+    """
+
+    shape: tuple[int, int, int] = (48, 128, 128)
+    voxel_size_um: float = 10.0
+    diameter_mm: float = 1.1
+    fractions: Mapping[str, float] = field(
+        default_factory=lambda: {
+            "pore": 0.0934, "binder": 0.2248, "sucrose": 0.6176, "aluminium": 0.0642
+        }
+    )
+    sucrose_size_um: tuple[float, float] = (106.0, 355.0)
+    pore_diameter_um: tuple[float, float] = (20.0, 60.0)
+    aluminium_diameter_um: float = 25.0
+    core_enrichment: float = 0.0
+    offset_yx: tuple[float, float] = (0.0, 0.0)
+    tilt_yx: tuple[float, float] = (0.0, 0.0)
+    gray: Mapping[str, float] = field(default_factory=lambda: dict(DEFAULT_GRAY))
+    blur_sigma_vox: float = 0.7
+    noise_sigma: float = 10.0
+    cupping: float = 10.0
+    ring_amplitude: float = 6.0
+    n_rings: int = 4
+    contrast: tuple[float, float] = (0.0, 255.0)
+    seed: int = 0
+
+    def to_dict(self) -> dict:
+        record = asdict(self)
+        record["fractions"] = dict(self.fractions)
+        record["gray"] = dict(self.gray)
+        return record
+
+
+def _axis_distance(spec: PhantomSpec, z: np.ndarray, y: np.ndarray, x: np.ndarray):
+    """In-slice offsets from the specimen axis and perpendicular distance (voxels)."""
+    nz, ny, nx = spec.shape
+    cy = (ny - 1) / 2 + spec.offset_yx[0] + spec.tilt_yx[0] * (z - (nz - 1) / 2)
+    cx = (nx - 1) / 2 + spec.offset_yx[1] + spec.tilt_yx[1] * (z - (nz - 1) / 2)
+    dy, dx = y - cy, x - cx
+    sy, sx = spec.tilt_yx
+    along = sy * dy + sx * dx
+    r2 = dy * dy + dx * dx - along * along / (1.0 + sy * sy + sx * sx)
+    return np.sqrt(np.maximum(r2, 0.0))
+
+
+def _grid(spec: PhantomSpec):
+    nz, ny, nx = spec.shape
+    return np.meshgrid(
+        np.arange(nz, dtype=np.float64),
+        np.arange(ny, dtype=np.float64),
+        np.arange(nx, dtype=np.float64),
+        indexing="ij",
+    )
+
+
+def phantom_labels(spec: PhantomSpec) -> np.ndarray:
+    """Ground-truth label volume of a phantom.
+
+    Returns
+    -------
+    (Z, Y, X) uint8 ndarray
+        0 outside the cylinder, 1 pore, 2 binder, 3 sucrose, 4 aluminium.
+
+    Notes
+    -----
+    Sucrose grains are the cells of an additively weighted Voronoi diagram (seed weights
+    spread the grain sizes over ``sucrose_size_um``) shrunk by a binder gap: a voxel is
+    sucrose where :math:`d_2 - d_1 > g(r)` (nearest and second-nearest weighted seed
+    distances), which gives flat-faced, angular grains. The gap :math:`g(r)` is chosen per
+    radial band so that the sucrose fraction follows the target profile exactly. Pores
+    and then aluminium spheres are stamped into the remaining binder until their targets
+    are reached.
+    """
+    rng = np.random.default_rng(spec.seed)
+    nz, ny, nx = spec.shape
+    zz, yy, xx = _grid(spec)
+    r = _axis_distance(spec, zz, yy, xx)
+    radius = spec.diameter_mm * 1e3 / spec.voxel_size_um / 2
+    inside = r < radius
+    labels = np.where(inside, np.uint8(2), np.uint8(0))
+    n_inside = int(inside.sum())
+    f = {k: float(spec.fractions.get(k, 0.0)) for k in PHASE_LABELS}
+
+    # Sucrose: weighted Voronoi cells shrunk by a radially varying gap.
+    d_lo, d_hi = (s / spec.voxel_size_um for s in spec.sucrose_size_um)
+    sizes = rng.uniform(d_lo, d_hi, size=100_000)
+    mean_volume = np.mean(np.pi / 6 * sizes**3)
+    n_seeds = max(8, int(nz * ny * nx * max(f["sucrose"], 0.05) / mean_volume))
+    seeds = rng.uniform([0, 0, 0], [nz, ny, nx], size=(n_seeds, 3))
+    weights = 0.5 * (rng.uniform(d_lo, d_hi, size=n_seeds) - 0.5 * (d_lo + d_hi))
+    tree = cKDTree(seeds)
+    points = np.column_stack([zz[inside], yy[inside], xx[inside]])
+    k = min(8, n_seeds)
+    dist, idx = tree.query(points, k=k)
+    weighted = np.sort(dist - weights[idx], axis=1)
+    gap = weighted[:, 1] - weighted[:, 0]
+    r_in = r[inside]
+    sucrose = np.zeros(n_inside, dtype=bool)
+    n_bands = max(1, int(radius // 4))
+    band = np.minimum((r_in / radius * n_bands).astype(int), n_bands - 1)
+    for b in range(n_bands):
+        members = np.flatnonzero(band == b)
+        if members.size == 0:
+            continue
+        r_mid = (b + 0.5) / n_bands
+        target = np.clip(f["sucrose"] + spec.core_enrichment * (1 - 2 * r_mid**2), 0.0, 1.0)
+        n_s = int(round(target * members.size))
+        if n_s > 0:
+            order = np.argsort(-gap[members], kind="stable")
+            sucrose[members[order[:n_s]]] = True
+    flat = labels[inside]
+    flat[sucrose] = 3
+    labels[inside] = flat
+
+    _stamp_spheres(labels, rng, spec.pore_diameter_um, spec.voxel_size_um, 1, f["pore"] * n_inside)
+    d_al = spec.aluminium_diameter_um
+    _stamp_spheres(labels, rng, (d_al, d_al), spec.voxel_size_um, 4, f["aluminium"] * n_inside)
+    return labels
+
+
+def _stamp_spheres(labels, rng, diameter_um, voxel_um, value, target_voxels) -> None:
+    """Stamp spheres of ``value`` into binder voxels until ``target_voxels`` are reached."""
+    if target_voxels < 1:
+        return
+    binder = np.flatnonzero(labels.ravel() == 2)
+    placed = 0
+    shape = np.array(labels.shape)
+    r_hi = diameter_um[1] / voxel_um / 2
+    reach = int(np.ceil(r_hi)) + 1
+    offsets = np.stack(
+        np.meshgrid(*(np.arange(-reach, reach + 1),) * 3, indexing="ij"), axis=-1
+    ).reshape(-1, 3)
+    flat = labels.reshape(-1)
+    while placed < target_voxels and binder.size:
+        batch = int(max(16, (target_voxels - placed) / max(np.pi / 6 * (2 * r_hi) ** 3, 1)))
+        centers_idx = binder[rng.integers(0, binder.size, size=batch)]
+        centers = np.column_stack(np.unravel_index(centers_idx, labels.shape)).astype(float)
+        centers += rng.uniform(-0.5, 0.5, size=centers.shape)
+        radii = rng.uniform(*diameter_um, size=batch) / voxel_um / 2
+        for c, rad in zip(centers, radii):
+            pts = np.rint(c).astype(int) + offsets
+            keep = np.all((pts >= 0) & (pts < shape), axis=1)
+            pts = pts[keep]
+            within = np.sum((pts - c) ** 2, axis=1) < rad * rad
+            lin = np.ravel_multi_index(pts[within].T, labels.shape)
+            lin = lin[flat[lin] == 2]
+            room = int(target_voxels - placed)
+            if room <= 0:
+                break
+            lin = lin[:room]
+            flat[lin] = value
+            placed += lin.size
+        binder = np.flatnonzero(flat == 2)
+
+
+def phantom_image(labels: np.ndarray, spec: PhantomSpec, noise_seed: int = 0) -> np.ndarray:
+    r"""8-bit reconstructed image of a phantom.
+
+    Parameters
+    ----------
+    labels : (Z, Y, X) uint8 ndarray
+        From :func:`phantom_labels`.
+    spec : PhantomSpec
+    noise_seed : int
+        Seed of the scan noise (a re-scan uses a new one).
+
+    Returns
+    -------
+    (Z, Y, X) uint8 ndarray
+
+    Notes
+    -----
+    .. math:: g = \mathrm{window}\Big(G_{\sigma_b} * g_\mathrm{phase}
+              - c \big(1 - r^2/R^2\big)_+ + \sum_j a_j e^{-(\rho - \rho_j)^2 / 2}
+              + \sigma_n \xi\Big)
+
+    with :math:`r` the distance from the specimen axis, :math:`\rho` from the rotation
+    axis (the image centre) and :math:`\xi` standard normal noise.
+    """
+    rng = np.random.default_rng(noise_seed)
+    gray_table = np.array(
+        [spec.gray["air"], spec.gray["pore"], spec.gray["binder"], spec.gray["sucrose"],
+         spec.gray["aluminium"]],
+        dtype=np.float32,
+    )
+    image = gray_table[labels]
+    if spec.blur_sigma_vox > 0:
+        image = ndimage.gaussian_filter(image, spec.blur_sigma_vox, mode="nearest")
+    nz, ny, nx = labels.shape
+    zz, yy, xx = _grid(spec)
+    radius = spec.diameter_mm * 1e3 / spec.voxel_size_um / 2
+    r = _axis_distance(spec, zz, yy, xx)
+    image -= (spec.cupping * np.clip(1 - (r / radius) ** 2, 0, None)).astype(np.float32)
+    rho = np.hypot(yy - (ny - 1) / 2, xx - (nx - 1) / 2)
+    ring_rng = np.random.default_rng(spec.seed + 7919)
+    for rho_j in ring_rng.uniform(0.1, 0.9, size=spec.n_rings) * radius:
+        sign = ring_rng.choice([-1.0, 1.0])
+        image += (sign * spec.ring_amplitude * np.exp(-0.5 * (rho - rho_j) ** 2)).astype(
+            np.float32
+        )
+    image += rng.normal(0.0, spec.noise_sigma, size=image.shape).astype(np.float32)
+    lo, hi = spec.contrast
+    scaled = (image - lo) * (255.0 / (hi - lo))
+    return np.clip(np.rint(scaled), 0, 255).astype(np.uint8)
+
+
+def true_fractions(labels: np.ndarray) -> dict[str, float]:
+    """Volume fractions of the phases inside the specimen (labels 1–4)."""
+    counts = np.bincount(labels.ravel(), minlength=5)[1:5].astype(float)
+    return dict(zip(PHASE_LABELS, counts / counts.sum()))
+
+
+def write_phantom(
+    directory: str | Path,
+    spec: PhantomSpec,
+    *,
+    name: str = "phantom",
+    noise_seed: int = 0,
+    labels: np.ndarray | None = None,
+    first_index: int = 0,
+) -> dict[str, Path]:
+    """Write a phantom as NRecon-style 8-bit slices plus its ground truth.
+
+    Writes ``<directory>/<name>_rec<index:08d>.tif`` (one slice per file), an NRecon-style
+    ``<name>_rec.log`` with the pixel size, ``<name>_labels.tif`` (multi-page uint8 truth)
+    and ``<name>_truth.json`` (spec and true fractions).
+
+    Returns
+    -------
+    dict
+        Paths under the keys ``slices`` (the directory), ``log``, ``labels``, ``truth``.
+    """
+    import tifffile
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    labels = phantom_labels(spec) if labels is None else labels
+    image = phantom_image(labels, spec, noise_seed)
+    for k, plane in enumerate(image):
+        tifffile.imwrite(directory / f"{name}_rec{first_index + k:08d}.tif", plane)
+    log = directory / f"{name}_rec.log"
+    log.write_text(
+        "[System]\nScanner=synthetic phantom (compax)\n[Reconstruction]\n"
+        f"Pixel Size (um)={spec.voxel_size_um:.6f}\n"
+        f"Result Image File Type=TIF\nNumber of slices={image.shape[0]}\n"
+        f"Minimum for CS to Image Conversion={spec.contrast[0]:.6f}\n"
+        f"Maximum for CS to Image Conversion={spec.contrast[1]:.6f}\n",
+        encoding="utf-8",
+    )
+    labels_path = directory / f"{name}_labels.tif"
+    tifffile.imwrite(labels_path, labels, compression="zlib")
+    truth = directory / f"{name}_truth.json"
+    truth.write_text(
+        json.dumps(
+            {"spec": spec.to_dict(), "noise_seed": noise_seed, "fractions": true_fractions(labels)},
+            indent=2,
+            sort_keys=True,
+        )
+        + "\n",
+        encoding="utf-8",
+    )
+    return {"slices": directory, "log": log, "labels": labels_path, "truth": truth}

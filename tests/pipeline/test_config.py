@@ -1,0 +1,92 @@
+"""Configuration and sheet validation: clear messages naming the file, row and field."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+from snakemake.utils import validate
+
+from pipeline import InputError
+from pipeline.config import load_config, read_sheet
+from pipeline.workflow import read_validated_sheet
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture()
+def config_dir(tmp_path, monkeypatch):
+    shutil.copytree(REPO / "config", tmp_path / "config")
+    monkeypatch.chdir(tmp_path)
+    return tmp_path / "config"
+
+
+def test_demo_config_is_valid(config_dir):
+    cfg = load_config("config/config.yaml")
+    assert len(cfg.specimens) == 17  # Tables 4.2-4.4
+    assert set(cfg.specimens["formulation"]) == {"85-00", "85-15", "85-30"}
+    assert cfg.specimen("85-15-05")["height_mm"] == pytest.approx(27.38)
+    assert cfg.test("85-30-06")["strain_min"] == pytest.approx(0.10)
+    assert cfg.formulation_of("85-30-07")["additive_content"] == pytest.approx(0.30)
+
+
+def _edit(path: Path, old: str, new: str) -> None:
+    text = path.read_text()
+    assert old in text
+    path.write_text(text.replace(old, new, 1))
+
+
+def test_bad_number_names_file_row_and_field(config_dir):
+    _edit(config_dir / "specimens.tsv", "85-15-02\t85-15\t26.20", "85-15-02\t85-15\t-26.20")
+    with pytest.raises(InputError) as info:
+        load_config("config/config.yaml")
+    message = str(info.value)
+    assert "specimens.tsv" in message
+    assert "85-15-02" in message and "height_mm" in message
+
+
+def test_bad_kind_names_field(config_dir):
+    _edit(config_dir / "tests.tsv", "virgin\tcyclic", "virgin\tcyclical")
+    with pytest.raises(InputError, match=r"tests\.tsv.*85-00-05.*'kind'"):
+        read_sheet("config/tests.tsv", "tests")
+
+
+def test_cyclic_test_requires_levels(config_dir):
+    _edit(config_dir / "tests.tsv", "0.09\t0.05\t20", "0.09\t\t20")
+    with pytest.raises(InputError, match="strain_min"):
+        read_sheet("config/tests.tsv", "tests")
+
+
+def test_unknown_specimen(config_dir):
+    _edit(config_dir / "tests.tsv", "85-15-01\t85-15-01", "85-15-01\t85-15-99")
+    with pytest.raises(InputError, match=r"unknown specimen '85-15-99'"):
+        load_config("config/config.yaml")
+
+
+def test_unknown_formulation(config_dir):
+    _edit(config_dir / "specimens.tsv", "85-30-01\t85-30", "85-30-01\t85-45")
+    with pytest.raises(InputError, match=r"unknown formulation '85-45'"):
+        load_config("config/config.yaml")
+
+
+def test_duplicated_id(config_dir):
+    path = config_dir / "specimens.tsv"
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join([*lines, lines[1]]) + "\n")
+    with pytest.raises(InputError, match="duplicated specimen_id: 85-00-01"):
+        read_sheet(path, "specimens")
+
+
+def test_missing_sheet(config_dir):
+    (config_dir / "scans.tsv").unlink()
+    with pytest.raises(InputError, match="scans.tsv: file not found"):
+        load_config("config/config.yaml")
+
+
+def test_snakemake_validate_wrapper_names_field(config_dir):
+    _edit(config_dir / "specimens.tsv", "85-00-04\t85-00\t26.60\t25.71", "85-00-04\t85-00\t26.60\t0")
+    schema = str(REPO / "config/schema/specimens.schema.json")
+    with pytest.raises(InputError) as info:
+        read_validated_sheet("config/specimens.tsv", schema, "specimens", validate)
+    assert "85-00-04" in str(info.value) and "diameter_mm" in str(info.value)

@@ -1,0 +1,114 @@
+"""End to end: a tiny synthetic dataset through the Snakemake workflow to the report."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+TINY_TESTS = """\
+test_id\tspecimen_id\tstate\tkind\tpath\tformat\tstrain_max\tstrain_min\tn_cycles\theight_mm
+m1\t85-15-01\tvirgin\tmonotonic\tresources/demo/tests/m1.csv\tmts\t0.30\t\t\t
+m2\t85-15-02\tvirgin\tmonotonic\tresources/demo/tests/m2.csv\tauto\t0.30\t\t\t
+lu\t85-15-03\tvirgin\tloading_unloading\tresources/demo/tests/lu.csv\tmts\t0.16\t\t\t
+cy\t85-15-05\tvirgin\tcyclic\tresources/demo/tests/cy.csv\tmts\t0.16\t0.08\t3\t
+cy-aged\t85-15-05\taged\tcyclic\tresources/demo/tests/cy-aged.csv\tmts\t0.16\t0.08\t3\t26.95
+"""
+
+
+def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(args, cwd=cwd, capture_output=True, text=True, check=False)
+
+
+def _snakemake(cwd: Path, *extra: str) -> subprocess.CompletedProcess:
+    return _run(
+        [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
+         "--cores", "2", *extra],
+        cwd,
+    )
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("tiny")
+    shutil.copytree(REPO / "config", root / "config")
+    (root / "config" / "tests.tsv").write_text(TINY_TESTS)
+    done = _run([sys.executable, "-m", "pipeline.cli", "demo-data", "--quiet"], root)
+    assert done.returncode == 0, done.stderr
+    run = _snakemake(root)
+    assert run.returncode == 0, run.stderr[-4000:]
+    return root
+
+
+def test_outputs_and_report(workdir):
+    results = workdir / "results"
+    cycles = pd.read_csv(results / "tests" / "cy" / "cycles.csv", comment="#")
+    assert list(cycles["cycle"]) == [1, 2, 3]
+    assert (cycles["peak_stress_MPa"].diff().dropna() < 0).all()  # cyclic softening
+    summary = json.loads((results / "tests" / "m1" / "summary.json").read_text())
+    assert summary["ultimate_strain_1"] is not None  # 85-15 has an ultimate stress (Fig. 6.3)
+    assert summary["toe_offset_1"] == pytest.approx(0.012, abs=0.004)  # synthetic toe
+    assert summary["provenance"]["inputs"]  # SHA-256 of the raw file
+    levels = pd.read_csv(results / "tests" / "strain_levels.csv", comment="#")
+    assert levels.loc[0, "formulation"] == "85-15"
+    ageing = pd.read_csv(results / "tests" / "ageing.csv", comment="#")
+    assert set(ageing["specimen_id"]) == {"85-15-05"}
+    html = (results / "report" / "index.html").read_text()
+    for needle in ("Formulation 85-15", "85-15-05", "Provenance", "figures/cycles_85-15-05.png"):
+        assert needle in html
+    for src in ("cyclic_85-15-05.png", "cycles_85-15-05.png", "monotonic_85-15.png"):
+        assert (results / "report" / "figures" / src).stat().st_size > 10_000
+
+
+def test_rerun_is_a_no_op(workdir):
+    done = _run([sys.executable, "-m", "pipeline.cli", "demo-data", "--quiet"], workdir)
+    assert "0 file(s) (re)written" in done.stdout
+    run = _snakemake(workdir, "--dry-run")
+    assert run.returncode == 0
+    assert "Nothing to be done" in run.stdout + run.stderr
+
+
+def test_outputs_are_reproducible(workdir, tmp_path):
+    """A forced rerun gives byte-identical tables (no timestamps in tested outputs)."""
+    before = {
+        p: p.read_bytes()
+        for p in (workdir / "results" / "tests").rglob("*")
+        if p.suffix in {".csv", ".json"}
+    }
+    run = _snakemake(workdir, "--forceall", "results/tests/summary.csv")
+    assert run.returncode == 0, run.stderr[-2000:]
+    for path, content in before.items():
+        assert path.read_bytes() == content, path
+
+
+def test_bad_raw_file_fails_cleanly(workdir, tmp_path):
+    """A truncated export: one clear line naming the file, exit 2, no partial output."""
+    raw = workdir / "resources" / "demo" / "tests" / "cy.csv"
+    broken = tmp_path / "cy-broken.csv"
+    lines = raw.read_text().splitlines()
+    broken.write_text("\n".join(lines[: len(lines) // 3]) + "\n")
+    sheet = workdir / "config" / "tests.tsv"
+    (tmp_path / "config").mkdir()
+    for name in ("config.yaml", "specimens.tsv", "scans.tsv", "formulations.yaml"):
+        shutil.copy(workdir / "config" / name, tmp_path / "config" / name)
+    (tmp_path / "config" / "tests.tsv").write_text(
+        sheet.read_text().replace("resources/demo/tests/cy.csv", str(broken))
+    )
+    out = tmp_path / "out"
+    done = _run(
+        [sys.executable, "-m", "pipeline.cli", "reduce-test", "--test", "cy", "--out-dir",
+         str(out)],
+        tmp_path,
+    )
+    assert done.returncode == 2
+    assert "Traceback" not in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+    assert str(broken) in done.stderr and "n_cycles = 3" in done.stderr
+    assert not out.exists() or not any(out.iterdir())
