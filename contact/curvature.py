@@ -50,7 +50,7 @@ __all__ = [
 # Eqs 2.30 and 2.34 lose most digits to cancellation; the Hertz radius is then a better start.
 _HERTZ_START = 1.0e-4
 _NEWTON_POLISH = 2
-_HALLEY_MAX = 12
+_HALLEY_STEPS = 3
 
 
 def profile_coefficients(terms: int) -> NDArray:
@@ -412,22 +412,16 @@ def corrected_contact(
 @numba.njit(cache=True, fastmath=True)
 def _four_term_kernel(g, A, B, C, D, E_star, a_out, P_out):
     for i in range(g.shape[0]):
-        gi = g[i]
-        if not gi > 0.0:
-            a_out[i] = 0.0
-            P_out[i] = 0.0
-            continue
+        gi = max(g[i], 0.0)
         Ai, Bi, Ci, Di = A[i], B[i], C[i], D[i]
-        # Halley iteration on Eq. 2.33 from the Hertz radius, an upper bound of the root.
-        y = gi / Ai
-        for _ in range(_HALLEY_MAX):
+        # The two-term root (Eq. 2.26) bounds the four-term root from above; a fixed number of
+        # Halley steps on Eq. 2.33 keeps the loop branch-free so that it vectorises.
+        y = 2.0 * gi / (Ai + np.sqrt(Ai * Ai + 4.0 * Bi * gi / 3.0))
+        for _ in range(_HALLEY_STEPS):
             F = y * (Ai + y * (Bi / 3.0 + y * (Ci / 5.0 + y * Di / 7.0))) - gi
             dF = Ai + y * (2.0 * Bi / 3.0 + y * (3.0 * Ci / 5.0 + y * 4.0 * Di / 7.0))
             d2F = 2.0 * Bi / 3.0 + y * (6.0 * Ci / 5.0 + y * 12.0 * Di / 7.0)
-            step = 2.0 * F * dF / (2.0 * dF * dF - F * d2F)
-            y -= step
-            if abs(step) <= 4e-16 * y:
-                break
+            y -= 2.0 * F * dF / (2.0 * dF * dF - F * d2F)
         a = np.sqrt(y)
         a_out[i] = a
         P_out[i] = (
@@ -467,9 +461,10 @@ def four_term_contact(
     Notes
     -----
     One compiled loop over contacts (numba, single thread) for particle-mechanics solvers.
-    Instead of the radicals of Eq. 2.34 it finds the same root of Eq. 2.33 by Halley's
-    method from the Hertz radius (3-4 iterations for :math:`\gamma+\gamma_\mathrm{NL} \le
-    2\min(R_1, R_2)`), which is about three times faster and exact to round-off; then
+    Instead of the radicals of Eq. 2.34 it finds the same root of Eq. 2.33 by three Halley
+    steps from the two-term radius (Eq. 2.26, an upper bound of the root); the result agrees
+    with :func:`contact_radius` to round-off for :math:`0 \le \gamma+\gamma_\mathrm{NL} \le
+    2\min(R_1, R_2)`, and the loop is about three times faster than the radicals.  Then
     :math:`P = 4E^* a^3(\mathbb{A}/3 + 2\mathbb{B}a^2/15 + 3\mathbb{C}a^4/35
     + 4\mathbb{D}a^6/63)`.
     """

@@ -21,36 +21,43 @@ from numba import njit
 
 HISTORY_ROWS = ("damage", "z", "z_ref", "f", "phi", "phi_max")
 
-# Below exp(-40) the transient term of Eq. 5.27 is under 1e-17 of f: f is constant.
-_TRANSIENT_CUTOFF = 40.0
-_NEWTON_RTOL = 1e-10
+# A transient term (f_inf - 1) E of Eq. 5.27 below 1e-17 f leaves f = f_inf to round-off.
+_TRANSIENT_NEGLIGIBLE = 1e-17
+_NEWTON_RTOL = 1e-9
 _NEWTON_MAXITER = 100
 
 
 @njit(cache=True, error_model="numpy")
-def solve_intrinsic_time_increment(dC, a, f_inf, beta_c, cutoff):
+def solve_intrinsic_time_increment(dC, kE, f_inf, half_beta):
     r"""Intrinsic time increment :math:`\Delta z` from the midpoint rule, Eq. 5.33.
 
-    Solves :math:`g(\Delta z) = \Delta z\, f(z_n + \Delta z/2) - |\Delta\bar{\mathbf C}| = 0`
-    by Newton's method from :math:`\Delta z_0 = |\Delta\bar{\mathbf C}|/f(z_n)`, kept inside
+    Solves :math:`g(\Delta z) = \Delta z\,[f_\infty - k E\, e^{-\beta_c \Delta z/2}]
+    - |\Delta\bar{\mathbf C}| = 0` with :math:`k = f_\infty - 1` and
+    :math:`E = e^{-\beta_c (z_n - z_{\mathrm{ref},n+1})}`, by Newton's method kept inside
     the bracket :math:`[|\Delta\bar{\mathbf C}|/\max(f_\infty, 1),
     |\Delta\bar{\mathbf C}|/\min(f_\infty, 1)]` (f lies between 1 and :math:`f_\infty`)
-    with a bisection fallback.
+    with a bisection fallback. The start is the root of the equation with
+    :math:`e^{-\beta_c\Delta z/2}` linearised, which lies within
+    :math:`O((\beta_c \Delta z)^2)` of the solution (:math:`\Delta z_0 =
+    |\Delta\bar{\mathbf C}|/f(z_n)` when that root does not exist).
 
     Parameters
     ----------
     dC : float
-        :math:`|\bar{\mathbf C}_{n+1} - \bar{\mathbf C}_n| \ge 0` (Eq. 5.38).
-    a : float
-        :math:`z_n - z_{\mathrm{ref},n+1} \ge 0`.
+        :math:`|\bar{\mathbf C}_{n+1} - \bar{\mathbf C}_n| > 0` (Eq. 5.38).
+    kE : float
+        :math:`(f_\infty - 1)\, e^{-\beta_c (z_n - z_{\mathrm{ref},n+1})}`.
     f_inf : float
         Saturation value :math:`c/(s - (s - 1)e^{-\beta_s z_\mathrm{ref}})` of Eq. 5.27.
-    beta_c : float
-        Rate parameter :math:`\beta_c`.
-    cutoff : float
-        :math:`\beta_c a` above which the transient term :math:`(f_\infty - 1)
-        e^{-\beta_c (z - z_\mathrm{ref})}` is below 1e-17 f, so that
-        :math:`\Delta z = |\Delta\bar{\mathbf C}|/f_\infty` exactly.
+    half_beta : float
+        :math:`\beta_c / 2`.
+
+    Returns
+    -------
+    dz : float
+        :math:`\Delta z`.
+    decay : float
+        :math:`e^{-\beta_c \Delta z}`, which advances :math:`E` to the next step.
 
     Notes
     -----
@@ -58,23 +65,21 @@ def solve_intrinsic_time_increment(dC, a, f_inf, beta_c, cutoff):
               e^{-\beta_c (z_n + \Delta z/2 - z_{\mathrm{ref},n+1})}\right]
               - |\bar{\mathbf C}_{n+1} - \bar{\mathbf C}_n| = 0 \qquad (5.33)
     """
-    if dC == 0.0:
-        return 0.0
-    x0 = beta_c * a
-    k = f_inf - 1.0
-    if x0 > cutoff or k == 0.0:
-        return dC / f_inf
-    kE = k * math.exp(-x0)
+    F0 = f_inf - kE
     lo = dC / max(f_inf, 1.0)
     hi = dC / min(f_inf, 1.0)
-    dz = dC / (f_inf - kE)
-    half_beta = 0.5 * beta_c
+    slope0 = kE * half_beta
+    disc = F0 * F0 + 4.0 * slope0 * dC
+    dz = 2.0 * dC / (F0 + math.sqrt(disc)) if disc >= 0.0 else dC / F0
+    if not lo <= dz <= hi:
+        dz = dC / F0
     for _ in range(_NEWTON_MAXITER):
-        kq = kE * math.exp(-half_beta * dz)
+        q = math.exp(-half_beta * dz)
+        kq = kE * q
         F = f_inf - kq
         g = dz * F - dC
         if g == 0.0:
-            break
+            return dz, q * q
         if g > 0.0:
             hi = dz
         else:
@@ -83,10 +88,29 @@ def solve_intrinsic_time_increment(dC, a, f_inf, beta_c, cutoff):
         new = dz - g / slope
         if not (slope > 0.0 and lo <= new <= hi):
             new = 0.5 * (lo + hi)
-        if abs(new - dz) <= _NEWTON_RTOL * new:
-            return new
+        step = new - dz
+        if abs(step) <= _NEWTON_RTOL * new:
+            # Quadratic convergence: the error of `new` is O(step^2), below round-off;
+            # exp(-b new) = q exp(-b step) to the same order.
+            q *= 1.0 - half_beta * step
+            return new, q * q
         dz = new
-    return dz
+    return dz, math.exp(-2.0 * half_beta * dz)
+
+
+@njit(cache=True, error_model="numpy")
+def _tanh(x):
+    # tanh(x) for x > 0 from one exp (libm tanh is several times slower); its series
+    # below 0.05, where 1 - exp(-2x) would lose digits. Relative error < 2e-15.
+    if x < 0.05:
+        x2 = x * x
+        return x * (
+            1.0
+            + x2
+            * (-1.0 / 3.0 + x2 * (2.0 / 15.0 + x2 * (-17.0 / 315.0 + x2 * (62.0 / 2835.0))))
+        )
+    u = math.exp(-2.0 * x)
+    return (1.0 - u) / (1.0 + u)
 
 
 @njit(cache=True, error_model="numpy")
@@ -137,13 +161,19 @@ def _integrate(
         si33_old[j] = sum_mu
         st11[j] = sum_mu if s0_elastic else 0.0
         st33[j] = st11[j]
+    half_beta = 0.5 * beta_c
+    inv_m = 1.0 / m
 
     # Virgin state at lambda_3 = 1: z = z_ref = 0, f_inf = c, phi_max = sqrt(3).
+    # E = exp(-beta_c (z - z_ref)) is carried along instead of recomputed (one exp less
+    # per step); it restarts at 1 at every reversal.
     lam_old = 1.0
+    inv_lam_old = 1.0
     z = 0.0
     z_ref = 0.0
     f_inf = c
-    cutoff = _cutoff(f_inf)
+    E = 1.0
+    negligible = _TRANSIENT_NEGLIGIBLE * min(f_inf, 1.0)
     phi_max = math.sqrt(3.0)
     last_sign = 0.0
 
@@ -155,25 +185,32 @@ def _integrate(
 
         # Kinematics: phi (5.37) and |C_n+1 - C_n| (5.38); lambda_1 = lambda_3^-1/2 (5.35).
         phi = math.sqrt(lam2 * lam2 + 2.0 * inv_lam2)
-        d11 = inv_lam - 1.0 / lam_old
+        d11 = inv_lam - inv_lam_old
         d33 = lam2 - lam_old * lam_old
         dC = math.sqrt(2.0 * d11 * d11 + d33 * d33)
 
         dz = 0.0
         if dC > 0.0:
             # Reversal of phi (5.34), judged against the last nonzero increment so that a
-            # hold does not hide it. sign(phi_n+1 - phi_n) from the factorised difference
-            # phi'^2 - phi^2 = (l'^2 - l^2)(l'^2 + l^2 - 2/(l' l)^2), exact near lambda = 1.
-            prod = lam * lam_old
-            dphi = (lam - lam_old) * (lam2 + lam_old * lam_old - 2.0 / (prod * prod))
+            # hold does not hide it. sign(phi_n+1 - phi_n) from the factorisation
+            # phi'^2 - phi^2 = (l' - l)(l' + l)(l'^2 + l^2 - 2/(l' l)^2), exact near l = 1.
+            prod2 = (lam * lam_old) ** 2
+            dphi = (lam - lam_old) * (prod2 * (lam2 + lam_old * lam_old) - 2.0)
             sign = 1.0 if dphi > 0.0 else (-1.0 if dphi < 0.0 else 0.0)
             if sign * last_sign < 0.0:
                 z_ref = z
                 f_inf = c / (s - (s - 1.0) * math.exp(-beta_s * z_ref))
-                cutoff = _cutoff(f_inf)
+                E = 1.0
+                negligible = _TRANSIENT_NEGLIGIBLE * min(f_inf, 1.0)
             if sign != 0.0:
                 last_sign = sign
-            dz = solve_intrinsic_time_increment(dC, z - z_ref, f_inf, beta_c, cutoff)
+            kE = (f_inf - 1.0) * E
+            if abs(kE) <= negligible:
+                # f = f_inf to round-off: Eq. 5.33 is linear. E only decreases from here.
+                dz = dC / f_inf
+            else:
+                dz, decay = solve_intrinsic_time_increment(dC, kE, f_inf, half_beta)
+                E *= decay
         z += dz
 
         # Damage (5.13, 5.15): D = 0 while phi = phi_max.
@@ -181,9 +218,9 @@ def _integrate(
             phi_max = phi
         D = 0.0
         if damage and phi < phi_max:
-            D = math.tanh((phi_max - phi) / m) ** p
+            D = math.exp(p * math.log(_tanh((phi_max - phi) * inv_m)))
 
-        # Elastic branch (5.39): S11_iso = lam * sum mu lam^-alpha/2, S33_iso = sum mu lam^alpha / lam^2.
+        # Elastic branch (5.39): S11 = lam sum mu lam^(-alpha/2), S33 = sum mu lam^alpha / lam^2.
         L = math.log(lam)
         b11 = 0.0
         b33 = 0.0
@@ -213,8 +250,9 @@ def _integrate(
             cb11 = lam2 * c11
             cb33 = inv_lam2 * inv_lam2 * c33
             h = dz * inv_2gamma[j]
-            st11[j] = ((1.0 - h) * st11[j] + si11 - si11_old[j]) / (1.0 + h)
-            st33[j] = ((1.0 - h) * st33[j] + si33 - si33_old[j]) / (1.0 + h)
+            inv_1ph = 1.0 / (1.0 + h)
+            st11[j] = ((1.0 - h) * st11[j] + si11 - si11_old[j]) * inv_1ph
+            st33[j] = ((1.0 - h) * st33[j] + si33 - si33_old[j]) * inv_1ph
             si11_old[j] = si11
             si33_old[j] = si33
             b11 += si11 - inv_2mu[j] * cb11 * (si11 - st11[j])
@@ -231,14 +269,7 @@ def _integrate(
             history[4, n] = phi
             history[5, n] = phi_max
         lam_old = lam
-
-
-@njit(cache=True)
-def _cutoff(f_inf):
-    k = abs(f_inf - 1.0)
-    if k == 0.0:
-        return 0.0
-    return math.log(k / min(f_inf, 1.0)) + _TRANSIENT_CUTOFF
+        inv_lam_old = inv_lam
 
 
 @njit(cache=True)

@@ -1,4 +1,4 @@
-"""Sub-commands of the mechanical-test stage: ``demo-data``, ``reduce-test``, ``summarize-tests``."""
+"""Sub-commands of the test stage: ``demo-data``, ``reduce-test``, ``summarize-tests``."""
 
 from __future__ import annotations
 

@@ -19,8 +19,11 @@ RESIDUAL_NOISE_FACTOR = 3.0
 TOE_WINDOW_FRACTION = 0.05
 """Local-slope window of the toe detection, as a fraction of the initial loading samples."""
 
-TOE_LINEAR_FRACTION = 0.9
-"""Windows with a slope of at least this fraction of the steepest form the linear region."""
+TOE_LINEAR_TOLERANCE = 0.02
+"""Windows whose slope is within this fraction of the steepest form the linear region..."""
+
+TOE_SLOPE_NOISE_FACTOR = 3.0
+"""... or within this many standard errors of the window slope, if that is larger."""
 
 
 def ultimate_strength(strain, stress, *, drop: float | None = None) -> tuple[float, float]:
@@ -168,10 +171,14 @@ def detect_toe(strain, stress) -> float:
 
     1. the local slope :math:`E_j` is the least-squares slope over windows of 5 % of the
        samples (at least 5);
-    2. the steepest window and the contiguous windows around it with
-       :math:`E_j \ge 0.9 \max_j E_j` form the quasi-linear region;
+    2. the quasi-linear region spans all windows from the first to the last whose slope
+       is within :math:`\max(0.02 \max_j E_j,\ 3 s_E)` of the steepest (a span, so that
+       noise cannot split it), :math:`s_E = \hat\sigma \sqrt{12 / (w (w^2 - 1))} /
+       \Delta\epsilon` being the standard error of the slope of a window of :math:`w`
+       samples for stress noise :math:`\hat\sigma` and sample spacing
+       :math:`\Delta\epsilon`;
     3. a straight line :math:`\sigma = E (\epsilon - \epsilon_o)` fitted to the centres of
-       those windows gives the offset :math:`\epsilon_o` (the tangent at the steepest
+       the region's windows gives the offset :math:`\epsilon_o` (the tangent at the steepest
        point, averaged over the region to be robust to noise).
 
     A response that steepens all the way (no linear region after the toe) has its
@@ -191,31 +198,19 @@ def detect_toe(strain, stress) -> float:
     steepest = int(np.argmax(slopes))
     if not slopes[steepest] > 0.0:
         raise InputError("stress_MPa: expected the stress to rise on the first loading path")
-    # 2. quasi-linear region around the steepest window
-    linear = slopes >= TOE_LINEAR_FRACTION * slopes[steepest]
-    first = steepest - int(np.argmin(linear[steepest::-1])) + 1 if not linear.all() else 0
-    if first < 0 or not linear[: steepest + 1].all() and linear[first - 1]:
-        first = 0
-    first = _run_start(linear, steepest)
-    last = _run_end(linear, steepest)
-    centres = np.arange(first, last + 1) + w // 2
+    # 2. quasi-linear region around the steepest window: slopes equal to the steepest
+    # within 2 % or within the scatter that stress noise gives a window slope
+    spacing = float(np.median(np.abs(np.diff(e))))
+    slope_error = noise_sigma(s) * np.sqrt(12.0 / (w * (w * w - 1.0))) / max(spacing, 1e-300)
+    margin = max(TOE_LINEAR_TOLERANCE * slopes[steepest], TOE_SLOPE_NOISE_FACTOR * slope_error)
+    linear = np.flatnonzero(slopes >= slopes[steepest] - margin)
+    # the whole span, so that noise dipping below the margin does not split the region
+    centres = np.arange(linear[0], linear[-1] + 1) + w // 2
     if centres.size < 2:
         centres = np.arange(steepest, steepest + w)
     # 3. line through the region
     slope, intercept = np.polyfit(e[centres], s[centres], 1)
     return max(float(-intercept / slope), 0.0)
-
-
-def _run_start(mask: np.ndarray, i: int) -> int:
-    """First index of the run of True values of ``mask`` that contains ``i``."""
-    false = np.flatnonzero(~mask[: i + 1])
-    return int(false[-1]) + 1 if false.size else 0
-
-
-def _run_end(mask: np.ndarray, i: int) -> int:
-    """Last index of the run of True values of ``mask`` that contains ``i``."""
-    false = np.flatnonzero(~mask[i:])
-    return i + int(false[0]) - 1 if false.size else mask.size - 1
 
 
 def compensate_toe(strain, stress, offset: float) -> tuple[np.ndarray, np.ndarray]:

@@ -91,9 +91,7 @@ def plateau_start(x: np.ndarray, start: int, extreme: int, hold_tol: float, sign
     return start + int(np.flatnonzero(segment >= sign * x[extreme] - hold_tol)[0])
 
 
-def reversals(
-    x: np.ndarray, threshold: float, hold_tol: float
-) -> tuple[np.ndarray, np.ndarray]:
+def reversals(x: np.ndarray, threshold: float, hold_tol: float) -> tuple[np.ndarray, np.ndarray]:
     """Confirmed reversals of ``x``: indices and kinds (+1 peak, -1 valley), alternating.
 
     A running extreme becomes a reversal once the signal has retreated from it by more

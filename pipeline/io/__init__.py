@@ -10,8 +10,24 @@ from pipeline.io._provenance import (
     write_netcdf_atomic,
     write_text_atomic,
 )
+from pipeline.io.mechanical import (
+    RawTest,
+    read_nominal,
+    read_test_file,
+    to_nominal,
+    write_bluehill_csv,
+    write_mts_csv,
+    write_tidy_csv,
+)
 
 __all__ = [
+    "RawTest",
+    "read_nominal",
+    "read_test_file",
+    "to_nominal",
+    "write_bluehill_csv",
+    "write_mts_csv",
+    "write_tidy_csv",
     "atomic_directory",
     "atomic_path",
     "provenance",

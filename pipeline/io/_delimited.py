@@ -45,9 +45,17 @@ class Rows:
 
 
 def read_rows(path: str | Path) -> Rows:
-    """Read a delimited text file into non-blank rows; an empty file is an InputError."""
+    """Read a delimited text file into non-blank rows.
+
+    A missing, unreadable or empty file is an InputError.
+    """
     path = Path(path)
-    lines = _decode(path.read_bytes()).splitlines()
+    try:
+        raw = path.read_bytes()
+    except OSError as error:
+        raise InputError(f"cannot read the file ({error.strerror})", path) from None
+    # Only CR and LF end lines (str.splitlines would also split at U+0085, U+2028, ...).
+    lines = re.split(r"\r\n|\r|\n", _decode(raw))
     content = [line for line in lines if line.strip()]
     if not content:
         raise InputError("the file is empty", path)
@@ -135,14 +143,17 @@ def data_column(
 
 
 def check_increasing(time: np.ndarray, lines: list[int], column: str, path: str | Path) -> None:
-    """Require strictly increasing time; name the first line where it repeats or decreases."""
+    """Require strictly increasing ``time`` (s); name the first line where it fails.
+
+    ``lines`` are the file's line numbers of the samples.
+    """
     steps = np.diff(time)
     bad = np.flatnonzero(steps <= 0.0)
     if bad.size:
         k = bad[0] + 1
         how = "repeats" if steps[k - 1] == 0.0 else "decreases"
         raise InputError(
-            f"line {lines[k]}: time {how} in column {column!r} ({time[k]:g} after "
-            f"{time[k - 1]:g}); expected strictly increasing time",
+            f"line {lines[k]}: time {how} in column {column!r} ({time[k]:g} s after "
+            f"{time[k - 1]:g} s); expected strictly increasing time",
             path,
         )

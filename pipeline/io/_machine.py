@@ -118,7 +118,7 @@ def read_machine(rows: Rows) -> Table:
     for quantity, i in index.items():
         column = names[i]
         named = split_name(column)[1]
-        cell = _cell(unit_cells, i) if unit_cells is not None else ""
+        cell = _cell(unit_cells, i)
         unit = cell.strip("()[] ") or named
         if unit is None:
             raise InputError(

@@ -142,7 +142,9 @@ def formulation_comparison(
     for test_id, table in cycles.items():
         label = f"{formulation_of[test_id]} ({test_id})"
         peaks = table["peak_stress_MPa"].to_numpy()
-        axes[0].plot(table["cycle"], table["apparent_stiffness_MPa"], marker="o", ms=3, label=label)
+        axes[0].plot(
+            table["cycle"], table["apparent_stiffness_MPa"], marker="o", ms=3, label=label
+        )
         axes[1].plot(table["cycle"], peaks / peaks[0], marker="o", ms=3, label=label)
         change = np.abs(np.diff(peaks)) / peaks[:-1]
         axes[2].semilogy(table["cycle"].to_numpy()[1:], change, marker="o", ms=3, label=label)

@@ -85,7 +85,9 @@ def test_missing_sheet(config_dir):
 
 
 def test_snakemake_validate_wrapper_names_field(config_dir):
-    _edit(config_dir / "specimens.tsv", "85-00-04\t85-00\t26.60\t25.71", "85-00-04\t85-00\t26.60\t0")
+    _edit(
+        config_dir / "specimens.tsv", "85-00-04\t85-00\t26.60\t25.71", "85-00-04\t85-00\t26.60\t0"
+    )
     schema = str(REPO / "config/schema/specimens.schema.json")
     with pytest.raises(InputError) as info:
         read_validated_sheet("config/specimens.tsv", schema, "specimens", validate)

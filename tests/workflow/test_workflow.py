@@ -29,8 +29,16 @@ def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
 
 def _snakemake(cwd: Path, *extra: str) -> subprocess.CompletedProcess:
     return _run(
-        [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
-         "--cores", "2", *extra],
+        [
+            sys.executable,
+            "-m",
+            "snakemake",
+            "--snakefile",
+            str(REPO / "Snakefile"),
+            "--cores",
+            "2",
+            *extra,
+        ],
         cwd,
     )
 
@@ -103,8 +111,16 @@ def test_bad_raw_file_fails_cleanly(workdir, tmp_path):
     )
     out = tmp_path / "out"
     done = _run(
-        [sys.executable, "-m", "pipeline.cli", "reduce-test", "--test", "cy", "--out-dir",
-         str(out)],
+        [
+            sys.executable,
+            "-m",
+            "pipeline.cli",
+            "reduce-test",
+            "--test",
+            "cy",
+            "--out-dir",
+            str(out),
+        ],
         tmp_path,
     )
     assert done.returncode == 2
