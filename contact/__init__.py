@@ -1,1 +1,49 @@
-"""Contact laws for confined particulate systems (thesis Ch. 1.2, 2, 3)."""
+"""Contact laws for confined particulate systems (thesis Ch. 1.2, 2, 3).
+
+Modules
+-------
+hertz
+    Hertz law (Eqs 1.1-1.2), with the squared Poisson ratios.
+nonlocal_contact
+    Nonlocal formulation of Gonzalez & Cuitiño (Eqs 1.3-1.5, 2.5, 2.17-2.18).
+radius_correction
+    Local and nonlocal contact-radius corrections (Eqs 2.6-2.15, Appendix A).
+curvature
+    n-term curvature-corrected law: pressure, radius and force (Eqs 2.19-2.35, Appendix B).
+impingement
+    Contact impingement (Eq. 2.37).
+similarity
+    Similarity solution for rigid-plastic spheres and its ideally plastic limit (Eqs 3.3-3.15).
+semimechanistic
+    Semi-mechanistic elasto-plastic law for SC, DC and HC (Ch. 3.4-3.6, Appendices C-E).
+
+All laws are pure, vectorised functions of arrays; the hot kernels are compiled with numba.
+"""
+
+from . import (
+    curvature,
+    hertz,
+    impingement,
+    nonlocal_contact,
+    radius_correction,
+    semimechanistic,
+    similarity,
+)
+from ._constants import LOADINGS, THESIS_CONSTANTS, MaterialConstants
+from .semimechanistic import SemiMechanisticLaw, minimum_lambda, radius_coefficients
+
+__all__ = [
+    "LOADINGS",
+    "THESIS_CONSTANTS",
+    "MaterialConstants",
+    "SemiMechanisticLaw",
+    "curvature",
+    "hertz",
+    "impingement",
+    "minimum_lambda",
+    "nonlocal_contact",
+    "radius_correction",
+    "radius_coefficients",
+    "semimechanistic",
+    "similarity",
+]

@@ -17,7 +17,7 @@ def _thesis_b() -> dict[str, tuple[float, float, float]]:
 class MaterialConstants:
     r"""Constants of the material and loading functions of the semi-mechanistic law.
 
-    Defaults are the thesis's values; :mod:`contact.refit` estimates new ones from a user's
+    Defaults are the thesis's values; new values can be fitted to a user's
     single-particle FE curves.
 
     Attributes

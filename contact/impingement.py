@@ -15,7 +15,7 @@ __all__ = ["impingement_angle", "is_impinged"]
 def impingement_angle(
     a1: ArrayLike, gamma1: ArrayLike, a2: ArrayLike, gamma2: ArrayLike, R: ArrayLike
 ) -> NDArray:
-    r"""Angular distance :math:`\theta_{12}` between two contacts at the inception of impingement (Eq. 2.37).
+    r"""Angle :math:`\theta_{12}` between two contacts at the onset of impingement (Eq. 2.37).
 
     Parameters
     ----------

@@ -46,7 +46,7 @@ def nonlocal_compliance(theta: ArrayLike, E: ArrayLike, nu: ArrayLike, R: ArrayL
 def nonlocal_displacement(
     forces: ArrayLike, theta: ArrayLike, E: ArrayLike, nu: ArrayLike, R: ArrayLike
 ) -> NDArray:
-    r"""Nonlocal contact displacement contributed by one particle's other contacts (Eqs 1.4, 2.17).
+    r"""Nonlocal displacement from one particle's other contacts (Eqs 1.4, 2.17).
 
     Parameters
     ----------
@@ -72,8 +72,10 @@ def nonlocal_displacement(
     return np.sum(np.asarray(forces) * nonlocal_compliance(theta, E, nu, R), axis=-1)
 
 
-def nonlocal_force(gamma: ArrayLike, gamma_nl: ArrayLike, E_star: ArrayLike, A: ArrayLike) -> NDArray:
-    r"""Nonlocal contact force :math:`P = \eta_\mathrm{H}(\gamma + \gamma_\mathrm{NL})^{3/2}` (Eq. 1.5).
+def nonlocal_force(
+    gamma: ArrayLike, gamma_nl: ArrayLike, E_star: ArrayLike, A: ArrayLike
+) -> NDArray:
+    r"""Nonlocal force :math:`P = \eta_\mathrm{H}(\gamma + \gamma_\mathrm{NL})^{3/2}` (Eq. 1.5).
 
     Parameters
     ----------

@@ -129,8 +129,12 @@ def nonlocal_radial_compliance_point(
     phi, theta, a, E, nu, R = _as_float(phi, theta, a, E, nu, R)
     beta = boundary_angle(phi, theta, a, R)
     s_t, s_b = np.sin(0.5 * theta), np.sin(0.5 * beta)
-    normal = np.sin(theta) * np.cos(phi) * (s_t - s_b) * (s_t * s_b - 2.0 + 2.0 * nu) / (
-        2.0 * s_t * s_b
+    normal = (
+        np.sin(theta)
+        * np.cos(phi)
+        * (s_t - s_b)
+        * (s_t * s_b - 2.0 + 2.0 * nu)
+        / (2.0 * s_t * s_b)
     )
     radial = np.sqrt(1.0 - (np.sin(theta) * np.cos(phi)) ** 2) * (
         0.5 * (np.cos(0.5 * beta) - np.cos(0.5 * theta))
@@ -148,7 +152,7 @@ def nonlocal_radial_compliance_exact(
     R: ArrayLike,
     n_phi: int = 256,
 ) -> NDArray:
-    r"""Nonlocal radial compliance :math:`1/m^\mathrm{NL}` by quadrature over the boundary (Eq. 2.8).
+    r"""Nonlocal radial compliance :math:`1/m^\mathrm{NL}` by quadrature (Eq. 2.8).
 
     Parameters
     ----------
@@ -184,7 +188,7 @@ def nonlocal_radial_compliance_exact(
 def nonlocal_radial_compliance_pi(
     a: ArrayLike, E: ArrayLike, nu: ArrayLike, R: ArrayLike
 ) -> NDArray:
-    r"""Exact :math:`1/m^\mathrm{NL}_\pi` for a force diametrically opposite the contact (Eq. 2.13).
+    r"""Exact :math:`1/m^\mathrm{NL}_\pi` for a diametrically opposite force (Eq. 2.13).
 
     Parameters
     ----------
@@ -216,7 +220,7 @@ def nonlocal_radial_compliance_pi(
 
 
 def critical_angle(a: ArrayLike, E: ArrayLike, nu: ArrayLike, R: ArrayLike) -> NDArray:
-    r"""Angle :math:`\theta^c` at which the approximation of :math:`1/m^\mathrm{NL}` vanishes (Eq. 2.15).
+    r"""Angle :math:`\theta^c` where the approximate :math:`1/m^\mathrm{NL}` vanishes (Eq. 2.15).
 
     Parameters
     ----------

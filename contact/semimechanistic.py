@@ -1,4 +1,4 @@
-r"""Semi-mechanistic contact law for elastic-perfectly plastic spheres (thesis Ch. 3.4-3.6, App. C-E).
+r"""Semi-mechanistic law for elastic-perfectly plastic spheres (thesis Ch. 3.4-3.6, App. C-E).
 
 Two spheres of equal radius *R* (:math:`\mathbb{A} = 2/R`, :math:`\mathbb{B} = 2/R^3`) under
 simple ("SC"), die ("DC", primary contacts) or hydrostatic ("HC") compaction.  The force is
@@ -51,13 +51,19 @@ __all__ = [
     "zero_porosity_limit",
 ]
 
-REGIMES = ("elastic", "elasto-plastic", "fully plastic", "low compressibility", "elastic volumetric")
+REGIMES = (
+    "elastic",
+    "elasto-plastic",
+    "fully plastic",
+    "low compressibility",
+    "elastic volumetric",
+)
 
 
 def radius_coefficients(
     lam: ArrayLike, loading: str, constants: MaterialConstants = THESIS_CONSTANTS
 ) -> tuple[NDArray, NDArray, NDArray]:
-    r"""Material and loading parameters :math:`\mathcal{D}_1, \mathcal{D}_3, \mathcal{D}_5` (Eq. 3.19).
+    r"""Radius parameters :math:`\mathcal{D}_1, \mathcal{D}_3, \mathcal{D}_5` (Eq. 3.19).
 
     Parameters
     ----------
@@ -208,7 +214,7 @@ def inflection_offset(s: ArrayLike, q: ArrayLike, r: ArrayLike) -> NDArray:
 def quintic_coefficients(
     D1: float, D3: float, D5: float, R: float, Gamma: float, loading: str
 ) -> NDArray:
-    r"""Coefficients (highest power first) of the quintics for :math:`\gamma|_{\bar H_\mathrm{min}}` (Eqs D.2, D.4).
+    r"""Coefficients of the quintics for :math:`\gamma|_{\bar H_\mathrm{min}}` (Eqs D.2, D.4).
 
     Parameters
     ----------
@@ -253,7 +259,7 @@ def quintic_coefficients(
 def minimum_hardness_displacement(
     lam: float, R: float, loading: str, constants: MaterialConstants = THESIS_CONSTANTS
 ) -> float:
-    r"""Contact displacement :math:`\gamma^\mathrm{LC}|_{\bar H_\mathrm{min}}` at the minimum hardness.
+    r"""Displacement :math:`\gamma^\mathrm{LC}|_{\bar H_\mathrm{min}}` at the minimum hardness.
 
     Parameters
     ----------
@@ -285,7 +291,7 @@ def minimum_hardness_displacement(
 
 
 def inverse_density(gamma: ArrayLike, R: float, loading: str) -> NDArray:
-    r"""Inverse relative density :math:`\chi = V_\mathrm{voro}/V_\mathrm{particle}` (Eq. 3.47, Table 3.5).
+    r"""Inverse relative density :math:`\chi = V_\mathrm{voro}/V_\mathrm{particle}` (Eq. 3.47).
 
     Parameters
     ----------
@@ -320,7 +326,7 @@ def _displacement_from_chi(chi: float, R: float, loading: str) -> float:
 
 
 def zero_porosity_limit(loading: str) -> float:
-    r"""Geometric zero porosity limit :math:`\gamma/2R` at :math:`V_\mathrm{voro} = V_p` (Eqs 3.12-3.13).
+    r"""Zero porosity limit :math:`\gamma/2R` at :math:`V_\mathrm{voro} = V_p` (Eqs 3.12-3.13).
 
     Parameters
     ----------
@@ -337,7 +343,7 @@ def zero_porosity_limit(loading: str) -> float:
 def secondary_displacement(
     gamma: ArrayLike, lam: float, constants: MaterialConstants = THESIS_CONSTANTS
 ) -> NDArray:
-    r"""Displacement of the secondary (lateral) die contacts, :math:`\gamma_s = \tau\gamma^\omega` (Eqs 3.54-3.56).
+    r"""Secondary die contact displacement :math:`\gamma_s = \tau\gamma^\omega` (Eqs 3.54-3.56).
 
     Parameters
     ----------
@@ -586,12 +592,14 @@ class SemiMechanisticLaw:
         self.h_max = k.h_max[0] * np.tanh(k.h_max[1] * lam ** k.h_max[2])
         self.gamma_h_max = two_R * (np.exp(k.gamma_h_max[0] / lam ** k.gamma_h_max[1]) - 1.0)
         log_ratio = np.log(self.gamma_h_max / self.gamma_y)
-        self.c2 = log_ratio * lam * np.sqrt(self.A * self.gamma_y) / (3.0 * np.pi * (self.h_max - hy))
+        self.c2 = (
+            log_ratio * lam * np.sqrt(self.A * self.gamma_y) / (3.0 * np.pi * (self.h_max - hy))
+        )
         self.c1 = (self.h_max - hy) * log_ratio ** (-self.c2)
         self.q = k.q[0] * np.tanh(k.q[1] * lam ** k.q[2])
         self.r = np.exp(k.r[0] / lam ** k.r[1])
 
-        q, r = self.q, self.r
+        q = self.q
         x_sc = 1.0 - self.gamma_h_max / two_R
         s_sc = float(softening_shift(x_sc, q))
         self.p_sc = (self.h_max - 1.0) / self._bracket(x_sc, s_sc)
@@ -664,7 +672,11 @@ class SemiMechanisticLaw:
         w[_Q], w[_R_EXP], w[_S], w[_P] = self.q, self.r, self.s, self.p
         w[_G_HMIN], w[_H_MIN], w[_U], w[_L] = self.gamma_h_min, self.h_min, self.u, self.l
         w[_CHI_MIN], w[_CHI_ZP], w[_G_ZP] = self.chi_min, self.chi_zp, self.gamma_zp
-        w[_ZETA], w[_LC], w[_SIGMA_Y] = self.zeta, float(LOADINGS.index(self.loading)), self.sigma_y
+        w[_ZETA], w[_LC], w[_SIGMA_Y] = (
+            self.zeta,
+            float(LOADINGS.index(self.loading)),
+            self.sigma_y,
+        )
         w[_K1] = self.D1 / np.sqrt(A)
         w[_K3] = self.D3 * B / A**2.5
         w[_K5] = self.D5 * B**2 / A**4.5

@@ -23,11 +23,15 @@ HISTORY_ROWS = ("damage", "z", "z_ref", "f", "phi", "phi_max")
 
 # A transient term (f_inf - 1) E of Eq. 5.27 below 1e-17 f leaves f = f_inf to round-off.
 _TRANSIENT_NEGLIGIBLE = 1e-17
+# Newton stops when a step is below 1e-9 of the root: its error is then O(1e-18).
 _NEWTON_RTOL = 1e-9
-_NEWTON_MAXITER = 100
+_BISECTION_RTOL = 4e-16
+_NEWTON_MAXITER = 200
+# IEEE semantics except fused multiply-add; no ZeroDivisionError checks in the loop.
+_JIT = {"cache": True, "error_model": "numpy", "fastmath": {"contract"}}
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**_JIT)
 def solve_intrinsic_time_increment(dC, kE, f_inf, half_beta):
     r"""Intrinsic time increment :math:`\Delta z` from the midpoint rule, Eq. 5.33.
 
@@ -86,19 +90,54 @@ def solve_intrinsic_time_increment(dC, kE, f_inf, half_beta):
             lo = dz
         slope = F + dz * kq * half_beta
         new = dz - g / slope
-        if not (slope > 0.0 and lo <= new <= hi):
+        if slope > 0.0 and lo <= new <= hi:
+            step = new - dz
+            if abs(step) <= _NEWTON_RTOL * new:
+                # Quadratic convergence: the error of `new` is O(step^2), below round-off;
+                # exp(-b new) = q exp(-b step) to the same order.
+                q *= 1.0 - half_beta * step
+                return new, q * q
+        else:
             new = 0.5 * (lo + hi)
-        step = new - dz
-        if abs(step) <= _NEWTON_RTOL * new:
-            # Quadratic convergence: the error of `new` is O(step^2), below round-off;
-            # exp(-b new) = q exp(-b step) to the same order.
-            q *= 1.0 - half_beta * step
-            return new, q * q
+            if hi - lo <= _BISECTION_RTOL * new:
+                break
         dz = new
     return dz, math.exp(-2.0 * half_beta * dz)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**_JIT)
+def internal_stress_update(s_tilde, delta_s_iso, h):
+    r"""One step of the stress-like internal variable by the midpoint rule (Eq. 5.31).
+
+    Parameters
+    ----------
+    s_tilde : float
+        A component of :math:`\tilde{\mathbf S}^i_{j,n}`.
+    delta_s_iso : float
+        The same component of :math:`\mathbf S^e_{\mathrm{iso},j,n+1}
+        - \mathbf S^e_{\mathrm{iso},j,n}`.
+    h : float
+        :math:`\Delta z / 2\gamma_j`.
+
+    Returns
+    -------
+    float
+        The component of :math:`\tilde{\mathbf S}^i_{j,n+1}`.
+
+    Notes
+    -----
+    The midpoint discretisation (5.32) of the rate equation (5.22),
+    :math:`\tilde S_{n+1} - \tilde S_n + \frac{\Delta z}{\gamma_j}
+    \frac{\tilde S_n + \tilde S_{n+1}}{2} = \Delta S^e_\mathrm{iso}`, solved for
+    :math:`\tilde S_{n+1}`:
+
+    .. math:: \tilde S_{n+1} = \frac{(1 - h)\tilde S_n + \Delta S^e_\mathrm{iso}}{1 + h}
+              \qquad (5.31)
+    """
+    return ((1.0 - h) * s_tilde + delta_s_iso) / (1.0 + h)
+
+
+@njit(**_JIT)
 def _tanh(x):
     # tanh(x) for x > 0 from one exp (libm tanh is several times slower); its series
     # below 0.05, where 1 - exp(-2x) would lose digits. Relative error < 2e-15.
@@ -106,14 +145,13 @@ def _tanh(x):
         x2 = x * x
         return x * (
             1.0
-            + x2
-            * (-1.0 / 3.0 + x2 * (2.0 / 15.0 + x2 * (-17.0 / 315.0 + x2 * (62.0 / 2835.0))))
+            + x2 * (-1.0 / 3.0 + x2 * (2.0 / 15.0 + x2 * (-17.0 / 315.0 + x2 * (62.0 / 2835.0))))
         )
     u = math.exp(-2.0 * x)
     return (1.0 - u) / (1.0 + u)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**_JIT)
 def _integrate(
     lam3,
     mu,
@@ -193,7 +231,8 @@ def _integrate(
         if dC > 0.0:
             # Reversal of phi (5.34), judged against the last nonzero increment so that a
             # hold does not hide it. sign(phi_n+1 - phi_n) from the factorisation
-            # phi'^2 - phi^2 = (l' - l)(l' + l)(l'^2 + l^2 - 2/(l' l)^2), exact near l = 1.
+            # phi'^2 - phi^2 = (l' - l)(l' + l)(l'^2 + l^2 - 2/(l' l)^2), times (l' l)^2 > 0
+            # and without the positive (l' + l); it stays exact near l = 1.
             prod2 = (lam * lam_old) ** 2
             dphi = (lam - lam_old) * (prod2 * (lam2 + lam_old * lam_old) - 2.0)
             sign = 1.0 if dphi > 0.0 else (-1.0 if dphi < 0.0 else 0.0)
@@ -250,9 +289,8 @@ def _integrate(
             cb11 = lam2 * c11
             cb33 = inv_lam2 * inv_lam2 * c33
             h = dz * inv_2gamma[j]
-            inv_1ph = 1.0 / (1.0 + h)
-            st11[j] = ((1.0 - h) * st11[j] + si11 - si11_old[j]) * inv_1ph
-            st33[j] = ((1.0 - h) * st33[j] + si33 - si33_old[j]) * inv_1ph
+            st11[j] = internal_stress_update(st11[j], si11 - si11_old[j], h)
+            st33[j] = internal_stress_update(st33[j], si33 - si33_old[j], h)
             si11_old[j] = si11
             si33_old[j] = si33
             b11 += si11 - inv_2mu[j] * cb11 * (si11 - st11[j])
@@ -274,7 +312,21 @@ def _integrate(
 
 @njit(cache=True)
 def uniaxial_stress(
-    lam3, mu, alpha, branch_mu, branch_alpha, gamma, c, s, beta_c, beta_s, m, p, damage, s0_elastic, out
+    lam3,
+    mu,
+    alpha,
+    branch_mu,
+    branch_alpha,
+    gamma,
+    c,
+    s,
+    beta_c,
+    beta_s,
+    m,
+    p,
+    damage,
+    s0_elastic,
+    out,
 ):
     r"""Nominal stress along a uniaxial stretch path (thesis Ch. 5.3–5.4.1), in place.
 

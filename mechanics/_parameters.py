@@ -149,7 +149,9 @@ class EndochronicParameters:
                     )
         for j, gamma_j in enumerate(gamma):
             if not gamma_j > 0.0:
-                raise ValueError(f"gamma: expected gamma_j > 0 (Eq. 5.19), got gamma[{j}] = {gamma_j}")
+                raise ValueError(
+                    f"gamma: expected gamma_j > 0 (Eq. 5.19), got gamma[{j}] = {gamma_j}"
+                )
         rules = {
             "c": (scalars["c"] > 0.0, "c > 0 (Eq. 5.27)"),
             "s": (scalars["s"] >= 1.0, "s >= 1 (Eq. 5.27)"),
@@ -201,15 +203,18 @@ class EndochronicParameters:
     def ground_state_modulus(self) -> float:
         r"""Initial shear modulus of the elastic branch, :math:`\mu^e = \sum_k \mu_k\alpha_k/2`
         (Eq. 5.12), MPa."""
-        return math.fsum(mu_k * alpha_k for mu_k, alpha_k in zip(self.mu, self.alpha)) / 2.0
+        return (
+            math.fsum(mu_k * alpha_k for mu_k, alpha_k in zip(self.mu, self.alpha, strict=True))
+            / 2.0
+        )
 
     @property
     def branch_moduli(self) -> tuple[float, ...]:
         r"""Initial shear moduli of the endochronic branches,
         :math:`\mu_j^i = \sum_i \mu_{ij}\alpha_{ij}/2` (Eq. 5.24), MPa, length N."""
         return tuple(
-            math.fsum(m_ij * a_ij for m_ij, a_ij in zip(row_mu, row_alpha)) / 2.0
-            for row_mu, row_alpha in zip(self.branch_mu, self.branch_alpha)
+            math.fsum(m_ij * a_ij for m_ij, a_ij in zip(row_mu, row_alpha, strict=True)) / 2.0
+            for row_mu, row_alpha in zip(self.branch_mu, self.branch_alpha, strict=True)
         )
 
     @property

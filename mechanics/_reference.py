@@ -68,12 +68,17 @@ def reference_history(
     mu, alpha, N = params.mu, params.alpha, params.N
     bmu, balpha, gamma = params.branch_mu, params.branch_alpha, params.gamma
     c, s, beta_c, beta_s = params.c, params.s, params.beta_c, params.beta_s
-    mu_j = [sum(m_ij * a_ij for m_ij, a_ij in zip(bmu[j], balpha[j])) / 2.0 for j in range(N)]
+    mu_j = params.branch_moduli  # (5.24)
+
+    def ogden(weights, alphas, lam, exponent):
+        """sum_k w_k lam^exponent(alpha_k), the generic term of Eq. 5.39."""
+        return sum(w * lam ** exponent(a) for w, a in zip(weights, alphas, strict=True))
 
     def s_iso_branch(lam: float, j: int) -> tuple[float, float]:
-        s11 = sum(m_ij * lam ** (1.0 - a_ij / 2.0) for m_ij, a_ij in zip(bmu[j], balpha[j]))
-        s33 = sum(m_ij * lam ** (a_ij - 2.0) for m_ij, a_ij in zip(bmu[j], balpha[j]))
-        return s11, s33
+        return (
+            ogden(bmu[j], balpha[j], lam, lambda a: 1.0 - a / 2.0),
+            ogden(bmu[j], balpha[j], lam, lambda a: a - 2.0),
+        )
 
     S_tilde = [list(s_iso_branch(1.0, j)) if s0_elastic else [0.0, 0.0] for j in range(N)]
     lam_prev, z, z_ref = 1.0, 0.0, 0.0
@@ -98,13 +103,14 @@ def reference_history(
         phi_max = max(phi_max, phi)  # (5.15)
         D = math.tanh((phi_max - phi) / params.m) ** params.p if params.damage else 0.0
 
-        S11 = sum(m_k * lam ** (1.0 - a_k / 2.0) for m_k, a_k in zip(mu, alpha))  # (5.39)
-        S33 = sum(m_k * lam ** (a_k - 2.0) for m_k, a_k in zip(mu, alpha))
+        S11 = ogden(mu, alpha, lam, lambda a: 1.0 - a / 2.0)  # (5.39)
+        S33 = ogden(mu, alpha, lam, lambda a: a - 2.0)
         for j in range(N):
             s11, s33 = s_iso_branch(lam, j)
             s11_prev, s33_prev = s_iso_branch(lam_prev, j)
-            C1111 = sum(m * (a - 2.0) * lam ** (2.0 - a / 2.0) for m, a in zip(bmu[j], balpha[j]))
-            C3333 = sum(m * (a - 2.0) * lam ** (a - 4.0) for m, a in zip(bmu[j], balpha[j]))
+            w = [m_ij * (a_ij - 2.0) for m_ij, a_ij in zip(bmu[j], balpha[j], strict=True)]
+            C1111 = ogden(w, balpha[j], lam, lambda a: 2.0 - a / 2.0)
+            C3333 = ogden(w, balpha[j], lam, lambda a: a - 4.0)
             h = dz / (2.0 * gamma[j])
             S_tilde[j][0] = ((1.0 - h) * S_tilde[j][0] + s11 - s11_prev) / (1.0 + h)  # (5.31)
             S_tilde[j][1] = ((1.0 - h) * S_tilde[j][1] + s33 - s33_prev) / (1.0 + h)

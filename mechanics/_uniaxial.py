@@ -53,7 +53,9 @@ class UniaxialHistory:
 def _stretch(strain: ArrayLike) -> np.ndarray:
     strain = np.asarray(strain, dtype=float)
     if strain.ndim != 1:
-        raise ValueError(f"strain: expected a 1-D array of nominal strains, got shape {strain.shape}")
+        raise ValueError(
+            f"strain: expected a 1-D array of nominal strains, got shape {strain.shape}"
+        )
     if not np.all(np.isfinite(strain)):
         raise ValueError("strain: every value must be finite")
     if strain.size and strain.max() >= 1.0:
@@ -142,8 +144,9 @@ def simulate_uniaxial(
       Since :math:`\phi` has its minimum at :math:`\lambda_3 = 1`, a path passing from
       compression to tension also reverses :math:`\phi`.
     - :math:`\Delta z = 0` when :math:`|\Delta\bar{\mathbf C}| = 0`; otherwise Eq. 5.33 is
-      solved by Newton's method with a bisection safeguard, from
-      :math:`\Delta z_0 = |\Delta\bar{\mathbf C}|/f(z_n)`.
+      solved by Newton's method with a bisection safeguard, started from the root of
+      Eq. 5.33 with :math:`e^{-\beta_c \Delta z/2}` linearised (one Newton step closer
+      than :math:`|\Delta\bar{\mathbf C}|/f(z_n)`).
     - With the full DEV operator of Eq. 5.20, :math:`\mathbf S^e_{\mathrm{iso},j}(\mathbf I)
       = \mathbf 0` and both starts would coincide; the uniaxial Eq. 5.39 drops the
       deviator (its spherical part is absorbed by :math:`p_o`), which makes them differ.
@@ -156,7 +159,11 @@ def simulate_uniaxial(
     lam3 = _stretch(strain)
     out = np.empty_like(lam3)
     uniaxial_stress(
-        lam3, *params.kernel_arguments(), params.damage, _elastic_start(initial_internal_stress), out
+        lam3,
+        *params.kernel_arguments(),
+        params.damage,
+        _elastic_start(initial_internal_stress),
+        out,
     )
     return out
 

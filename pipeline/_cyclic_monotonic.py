@@ -16,6 +16,9 @@ ULTIMATE_DROP_NOISE_FACTOR = 5.0
 RESIDUAL_NOISE_FACTOR = 3.0
 """Default zero-stress tolerance of the residual strain, in stress-noise deviations."""
 
+RESIDUAL_BAND_FACTOR = 5.0
+"""The residual strain is extrapolated from the samples below this many tolerances."""
+
 TOE_WINDOW_FRACTION = 0.05
 """Local-slope window of the toe detection, as a fraction of the initial loading samples."""
 
@@ -100,12 +103,21 @@ def residual_strain(strain, stress, *, stress_tol: float | None = None) -> float
     Notes
     -----
     The unloading branch starts at the first strain peak (the end of the loading path).
-    Its first sample :math:`k` with :math:`\sigma_k \le \sigma_\mathrm{tol}` and the
-    sample before bracket the return to zero stress; the strain is interpolated linearly
-    to the level :math:`\sigma_\mathrm{tol}`:
+    Its first sample :math:`k` with :math:`\sigma_k \le \sigma_\mathrm{tol}` marks the
+    return to zero stress. Reading the strain there would be late by
+    :math:`\sigma_\mathrm{tol} / (d\sigma/d\epsilon)`, which is large because the branch
+    comes down to zero with a small slope (0.1-0.5 % strain for 3 standard deviations of
+    the 500 N load cell's noise). Instead, a straight line is fitted to the last loaded
+    samples, those before :math:`k` below :math:`5\sigma_\mathrm{tol}` (at least the two
+    samples :math:`k-2, k-1`), and extrapolated to zero stress:
 
-    .. math:: \epsilon_\mathrm{res} = \epsilon_{k-1} + (\sigma_\mathrm{tol} - \sigma_{k-1})
-              \frac{\epsilon_k - \epsilon_{k-1}}{\sigma_k - \sigma_{k-1}}
+    .. math:: \sigma \approx a + b\,\epsilon \quad\Rightarrow\quad
+              \epsilon_\mathrm{res} = -a / b
+
+    exact for a branch that is straight near zero stress, whether the load cell then
+    reads zero (the platen has left the specimen) or the line continues. If the fitted
+    slope is not positive (noise only), the strain is interpolated between samples
+    :math:`k-1` and :math:`k` to the level :math:`\sigma_\mathrm{tol}`.
 
     The thesis reads this strain off Figs 4.8-4.9 (1 % for 85-00, 2 % for 85-15) as the
     lower bound of the minimum cyclic strain level (Ch. 4.3).
@@ -127,6 +139,14 @@ def residual_strain(strain, stress, *, stress_tol: float | None = None) -> float
     if free.size == 0:
         return float("nan")
     k = peak + 1 + int(free[0])
+    # the last loaded samples: after the last one above the band, at least k-2 and k-1
+    above = np.flatnonzero(stress[peak:k] > RESIDUAL_BAND_FACTOR * tol)
+    first = min(peak + int(above[-1]) + 1 if above.size else peak, k - 2)
+    first = max(first, peak)
+    if k - first >= 2:
+        b, a = np.polyfit(strain[first:k], stress[first:k], 1)
+        if b > 0.0:
+            return float(-a / b)
     e0, e1, s0, s1 = strain[k - 1], strain[k], stress[k - 1], stress[k]
     return float(e0 + (tol - s0) * (e1 - e0) / (s1 - s0))
 

@@ -75,7 +75,11 @@ def test_force_closed_form_equals_integral_of_pressure(terms):
     coeffs = curvature_coefficients(10.0, 10.0, terms)
     for a in (0.5, 3.0, 6.0):
         integral, _ = integrate.quad(
-            lambda r: pressure(r, a, coeffs, E_STAR) * 2.0 * np.pi * r, 0.0, a, epsabs=0, epsrel=1e-12
+            lambda r, a=a: pressure(r, a, coeffs, E_STAR) * 2.0 * np.pi * r,
+            0.0,
+            a,
+            epsabs=0,
+            epsrel=1e-12,
         )
         np.testing.assert_allclose(contact_force(a, coeffs, E_STAR), integral, rtol=1e-10)
 

@@ -55,15 +55,21 @@ def test_opposite_force_stiffens_and_sums_linearly(nu, P_other, gamma):
     np.testing.assert_allclose(g_nl, 3 * P_other * nonlocal_compliance(np.pi, E, nu, R))
     assert g_nl > 0
     assert nonlocal_force(gamma, g_nl, E_star, A) >= hertz_force(gamma, E_star, A)
-    np.testing.assert_allclose(nonlocal_force(gamma, 0.0, E_star, A), hertz_force(gamma, E_star, A))
+    np.testing.assert_allclose(
+        nonlocal_force(gamma, 0.0, E_star, A), hertz_force(gamma, E_star, A)
+    )
 
 
 def test_local_radial_compliance_is_tatara_displacement_at_the_boundary():
     E, nu, R, a = 1.85, 0.48, 10.0, 3.0
     # Eq. 2.4 at r = a, per unit force
-    u = (1 + nu) / (4 * np.pi * E * a) * (
-        a / (np.sqrt(2) * R) * np.sqrt(1 + np.sqrt(1 - a**2 / R**2))
-        - 2 * (1 - 2 * nu) * (1 - np.sqrt(1 - np.sqrt(1 - a**2 / R**2)) / np.sqrt(2))
+    u = (
+        (1 + nu)
+        / (4 * np.pi * E * a)
+        * (
+            a / (np.sqrt(2) * R) * np.sqrt(1 + np.sqrt(1 - a**2 / R**2))
+            - 2 * (1 - 2 * nu) * (1 - np.sqrt(1 - np.sqrt(1 - a**2 / R**2)) / np.sqrt(2))
+        )
     )
     np.testing.assert_allclose(local_radial_compliance(a, E, nu, R), u)
 

@@ -1,4 +1,4 @@
-"""Semi-mechanistic law (Ch. 3.4-3.6, Appendices C-E): certified values, limits and C¹ continuity."""
+"""Semi-mechanistic law (Ch. 3.4-3.6, Appendices C-E): certified values, limits, C¹."""
 
 import numpy as np
 import pytest
@@ -29,10 +29,12 @@ def law(lam, nu, loading, R=10.0, sigma_y=2.0):
 def test_minimum_lambda_is_the_root_of_c2_equal_one():
     assert abs(LAM_MIN - 22.08) < 0.02
     np.testing.assert_allclose(law(LAM_MIN, 0.3, "SC").c2, 1.0, rtol=1e-9)
+
     # Eq. 3.29 with its rounded constants gives the same root
-    f = lambda x: 0.1774 * np.log(  # noqa: E731
-        0.0372 * 4 * x**2 * (np.exp(0.7073 / x**0.6547) - 1)
-    ) / (np.tanh(0.6746 * x**0.0829) - 0.3547) - 1
+    def f(x):
+        log_term = np.log(0.0372 * 4 * x**2 * (np.exp(0.7073 / x**0.6547) - 1))
+        return 0.1774 * log_term / (np.tanh(0.6746 * x**0.0829) - 0.3547) - 1
+
     assert abs(brentq(f, 10, 100) - LAM_MIN) < 0.01
 
 
@@ -186,3 +188,14 @@ def test_secondary_die_contacts():
     h = R - gp / 2
     direct = (4 / 3 * np.pi * R**3 / (8 * R**2 * h)) * (4 / 3 * R**2 * h / (8 * R**2 * h))
     np.testing.assert_allclose(secondary_density_product(S, gp, R), direct * S / (4 * R * h))
+
+
+def test_table_3_2_design_constraint_and_figure_lambdas():
+    from contact._table_3_2 import TABLE_3_2, extreme_lambda_materials
+
+    for _, E, _, sigma_y, ratio in TABLE_3_2:
+        assert abs((E / sigma_y - ratio) / (E / sigma_y)) < 0.005  # Eq. 3.9, TOL = 0.5 %
+    figure_lambdas = {"SC": (123.41, 5933.40), "DC": (163.08, 4954.40), "HC": (117.24, 5854.69)}
+    for loading, expected in figure_lambdas.items():
+        lams = [E / ((1 - nu**2) * s) for E, nu, s in extreme_lambda_materials(loading)]
+        np.testing.assert_allclose(lams, expected, rtol=3e-4)

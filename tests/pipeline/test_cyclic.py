@@ -160,7 +160,8 @@ def test_holds_with_relaxation_peak_is_stress_at_the_start_of_the_hold():
     np.testing.assert_allclose(cycles["valley_stress_MPa"], [0.2, 0.2], atol=1e-14)
     np.testing.assert_array_equal(cycles["peak_index"], [at[1], at[5]])
     np.testing.assert_array_equal(cycles["valley_index"], [at[3], at[7]])
-    # holds add no area: W_1 = 1.0 ε_max/2 - (0.9 + 0.2)Δε/2 ; W_2 = (0.25+0.95)Δε/2 - (0.85+0.2)Δε/2
+    # holds add no area: W_1 = 1.0 ε_max/2 - (0.9 + 0.2)Δε/2,
+    # W_2 = (0.25 + 0.95)Δε/2 - (0.85 + 0.2)Δε/2
     span = EPS_MAX - EPS_MIN
     expected = [EPS_MAX / 2 - 1.1 * span / 2, (1.2 - 1.05) * span / 2]
     np.testing.assert_allclose(cycles["dissipated_energy_MJ_m3"], expected, atol=1e-12)

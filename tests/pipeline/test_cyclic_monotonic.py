@@ -102,26 +102,34 @@ def test_residual_strain_exact_for_a_straight_unloading():
 
 
 def test_residual_strain_when_the_load_cell_reads_zero_once_free():
+    # extrapolated from the last loaded samples: exact, not just to a sample spacing
     strain, stress = loading_unloading(0.0123, clamp=True)
-    spacing = 0.09 / 776
-    assert abs(residual_strain(strain, stress) - 0.0123) <= spacing
+    assert residual_strain(strain, stress) == pytest.approx(0.0123, abs=1e-12)
+    assert residual_strain(strain, stress, stress_tol=0.0) == pytest.approx(0.0123, abs=1e-12)
 
 
 def test_residual_strain_with_noise_and_tolerance():
+    # a flat unloading (0.1 MPa over 7 % strain): reading the strain where the noisy
+    # stress first falls below 3 sigma would be late by 1.5e-3 MPa / 1.43 MPa = 1e-3
     rng = np.random.default_rng(11)
-    strain, stress = loading_unloading(0.02, clamp=True)
-    noisy = stress + rng.normal(0.0, 5e-4, stress.size)
-    # within a few noise levels over the unloading modulus (0.6/0.07 MPa per strain)
-    assert residual_strain(strain, noisy) == pytest.approx(0.02, abs=3e-4)
-    assert residual_strain(strain, noisy, stress_tol=0.01) == pytest.approx(
-        0.02 + 0.01 * 0.07 / 0.6, abs=3e-4
+    strain, stress = loading_unloading(0.02, peak_stress=0.1, clamp=True)
+    errors = np.array(
+        [
+            [
+                residual_strain(strain, noisy) - 0.02,
+                residual_strain(strain, noisy, stress_tol=0.01) - 0.02,
+            ]
+            for noisy in stress + rng.normal(0.0, 5e-4, (20, stress.size))
+        ]
     )
+    assert np.all(np.abs(errors.mean(axis=0)) < 2.5e-4)
+    assert np.all(np.abs(errors) < 7e-4)
 
 
 def test_residual_strain_nan_when_never_unloaded_and_errors():
     strain, stress = loading_unloading(0.02)
     keep = stress > 0.1
-    keep[: 901] = True
+    keep[:901] = True
     assert np.isnan(residual_strain(strain[keep], stress[keep]))
     with pytest.raises(InputError, match="loaded specimen"):
         residual_strain(strain, np.zeros_like(stress))
