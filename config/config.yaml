@@ -20,6 +20,8 @@ synthetic:                           # `compax demo-data`: the bundled synthetic
   sampling_hz: 10.0                  # 1e-4 strain per sample at 0.001/s
   toe_offset: 0.012                  # machine-specimen mating offset eps_o (Ch. 5.4.3: 1.2 %)
   toe_width: 0.003                   # strain over which the mating closes
+  toe_offset_spread: 0.2             # per-specimen scatter of eps_o: +-20 %
+  specimen_variability: 0.03         # per-specimen modulus scatter (log standard deviation)
   force_noise_N: 0.25                # load-cell noise, standard deviation (500 N cell)
   displacement_noise_mm: 0.0005      # LVDT noise, standard deviation
   force_unit: kN                     # units written in the MTS exports

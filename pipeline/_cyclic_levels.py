@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from pipeline._errors import InputError
 
@@ -30,7 +31,7 @@ def _strain_fraction(name: str, value: float) -> float:
 
 
 def recommend_strain_levels(
-    ultimate_strains=None,
+    ultimate_strains: ArrayLike | None = None,
     residual_strain: float | None = None,
     *,
     strain_max: float | None = None,

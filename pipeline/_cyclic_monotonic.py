@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from pipeline._cyclic_signal import as_curve, initial_loading_end, noise_sigma
 from pipeline._errors import InputError
@@ -29,7 +30,9 @@ TOE_SLOPE_NOISE_FACTOR = 3.0
 """... or within this many standard errors of the window slope, if that is larger."""
 
 
-def ultimate_strength(strain, stress, *, drop: float | None = None) -> tuple[float, float]:
+def ultimate_strength(
+    strain: ArrayLike, stress: ArrayLike, *, drop: float | None = None
+) -> tuple[float, float]:
     r"""Ultimate compressive strength of a monotonic test and the strain at which it occurs.
 
     Parameters
@@ -81,7 +84,9 @@ def ultimate_strength(strain, stress, *, drop: float | None = None) -> tuple[flo
     return float(loading[k]), float(strain[k])
 
 
-def residual_strain(strain, stress, *, stress_tol: float | None = None) -> float:
+def residual_strain(
+    strain: ArrayLike, stress: ArrayLike, *, stress_tol: float | None = None
+) -> float:
     r"""Residual strain of a loading-unloading test: where unloading reaches zero stress.
 
     Parameters
@@ -167,7 +172,7 @@ def _window_slopes(x: np.ndarray, y: np.ndarray, w: int) -> np.ndarray:
     return slopes
 
 
-def detect_toe(strain, stress) -> float:
+def detect_toe(strain: ArrayLike, stress: ArrayLike, *, max_strain: float | None = 0.05) -> float:
     r"""Machine-specimen mating offset: strain intercept of the initial linear loading.
 
     Parameters
@@ -176,6 +181,12 @@ def detect_toe(strain, stress) -> float:
         Nominal strain, compression positive, starting at the first contact.
     stress : (n,) array_like of float
         Nominal stress (MPa), compression positive.
+    max_strain : float or None
+        Only the first loading path up to this strain is searched (default 5 %: the toe
+        and the start of the quasi-linear region; the thesis puts the mating below about
+        3 %, Ch. 4.4.1). Without the limit, a response that keeps steepening (85-30 to
+        30 %) would put the "steepest point" at the end of loading. ``None`` searches the
+        whole first loading path.
 
     Returns
     -------
@@ -207,6 +218,9 @@ def detect_toe(strain, stress) -> float:
     """
     strain, stress = as_curve(strain, stress)
     end = initial_loading_end(strain) + 1
+    if max_strain is not None:
+        beyond = np.flatnonzero(strain[:end] > max_strain)
+        end = int(beyond[0]) if beyond.size else end
     e, s = strain[:end], stress[:end]
     if e.size < 10:
         raise InputError(
@@ -233,7 +247,9 @@ def detect_toe(strain, stress) -> float:
     return max(float(-intercept / slope), 0.0)
 
 
-def compensate_toe(strain, stress, offset: float) -> tuple[np.ndarray, np.ndarray]:
+def compensate_toe(
+    strain: ArrayLike, stress: ArrayLike, offset: float
+) -> tuple[np.ndarray, np.ndarray]:
     r"""Remove the mating toe: shift the strain by the offset and zero the toe samples.
 
     Parameters

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from pipeline._errors import InputError
 
@@ -15,8 +16,11 @@ REVERSAL_NOISE_FACTOR = 10.0
 HOLD_NOISE_FACTOR = 3.0
 """Default hold tolerance in noise standard deviations."""
 
+MIN_HOLD_SAMPLES = 5
+"""Samples within the hold tolerance of an extreme that make a hold."""
 
-def as_signal(name: str, values) -> np.ndarray:
+
+def as_signal(name: str, values: ArrayLike) -> np.ndarray:
     """``values`` as a 1-D float64 array of finite numbers, or :class:`InputError`."""
     array = np.asarray(values, dtype=float)
     if array.ndim != 1:
@@ -29,7 +33,7 @@ def as_signal(name: str, values) -> np.ndarray:
     return array
 
 
-def as_curve(strain, stress) -> tuple[np.ndarray, np.ndarray]:
+def as_curve(strain: ArrayLike, stress: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Strain and stress of one test as equal-length finite 1-D arrays."""
     strain = as_signal("strain_1", strain)
     stress = as_signal("stress_MPa", stress)
@@ -81,23 +85,29 @@ def reversal_settings(
     return threshold, hold_tol
 
 
-def plateau_start(x: np.ndarray, start: int, extreme: int, hold_tol: float, sign: int) -> int:
-    """First sample in ``x[start:extreme + 1]`` within ``hold_tol`` of ``x[extreme]``.
+def plateau_start(
+    x: np.ndarray, start: int, extreme: int, stop: int, hold_tol: float, sign: int
+) -> int:
+    """Sample reported for the reversal at ``x[extreme]``, a hold taken into account.
 
-    ``sign`` is +1 for a peak (samples at or above ``x[extreme] - hold_tol``) and -1 for
-    a valley. At a hold this is the first sample of the hold.
+    The samples of ``x[start:stop]`` within ``hold_tol`` of the extreme (at or above
+    ``x[extreme] - hold_tol`` for a peak, ``sign = +1``; at or below
+    ``x[extreme] + hold_tol`` for a valley, ``sign = -1``) form a hold if there are at
+    least :data:`MIN_HOLD_SAMPLES` of them; the first of them is the reversal. Otherwise
+    the reversal is sharp and is the extreme itself, its first sample on a tie.
     """
-    segment = sign * x[start : extreme + 1]
-    return start + int(np.flatnonzero(segment >= sign * x[extreme] - hold_tol)[0])
+    segment = sign * x[start:stop]
+    near = np.flatnonzero(segment >= sign * x[extreme] - hold_tol)
+    return start + int(near[0]) if near.size >= MIN_HOLD_SAMPLES else extreme
 
 
 def reversals(x: np.ndarray, threshold: float, hold_tol: float) -> tuple[np.ndarray, np.ndarray]:
     """Confirmed reversals of ``x``: indices and kinds (+1 peak, -1 valley), alternating.
 
     A running extreme becomes a reversal once the signal has retreated from it by more
-    than ``threshold`` (hysteresis); the index reported is the first sample since the
-    previous reversal within ``hold_tol`` of the extreme (:func:`plateau_start`). The
-    first and last samples are never reversals.
+    than ``threshold`` (hysteresis); the index reported is the extreme or, at a hold,
+    the first sample of the hold (:func:`plateau_start`). The first and last samples are
+    never reversals.
     """
     values = x.tolist()
     indices: list[int] = []
@@ -119,7 +129,7 @@ def reversals(x: np.ndarray, threshold: float, hold_tol: float) -> tuple[np.ndar
             if v > values[hi]:
                 hi = k
             elif values[hi] - v > threshold:
-                last = plateau_start(x, last, hi, hold_tol, +1)
+                last = plateau_start(x, last, hi, k, hold_tol, +1)
                 indices.append(last)
                 kinds.append(1)
                 direction, lo = -1, k
@@ -127,7 +137,7 @@ def reversals(x: np.ndarray, threshold: float, hold_tol: float) -> tuple[np.ndar
             if v < values[lo]:
                 lo = k
             elif v - values[lo] > threshold:
-                last = plateau_start(x, last, lo, hold_tol, -1)
+                last = plateau_start(x, last, lo, k, hold_tol, -1)
                 indices.append(last)
                 kinds.append(-1)
                 direction, hi = 1, k

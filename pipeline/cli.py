@@ -18,6 +18,7 @@ from pipeline import InputError, __version__
 _COMMAND_MODULES: tuple[str, ...] = (
     "pipeline._cli_tests",
     "pipeline._cli_report",
+    "pipeline._cli_contact",
 )
 
 

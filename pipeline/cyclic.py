@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from numpy.typing import ArrayLike
 
 from pipeline._cyclic_levels import recommend_strain_levels
 from pipeline._cyclic_monotonic import (
@@ -71,7 +72,9 @@ CYCLE_COLUMNS: tuple[str, ...] = (
 _LEVEL_FRACTION = 0.25
 
 
-def turning_points(strain, *, threshold: float | None = None, hold_tol: float | None = None):
+def turning_points(
+    strain: ArrayLike, *, threshold: float | None = None, hold_tol: float | None = None
+) -> np.ndarray:
     r"""Indices of the strain reversals (peaks and valleys, alternating) of a test record.
 
     Parameters
@@ -82,9 +85,9 @@ def turning_points(strain, *, threshold: float | None = None, hold_tol: float | 
         Retreat from the running extreme (strain) that confirms a reversal. Default: the
         larger of 5 % of the strain range of the record and ten times the strain noise.
     hold_tol : float, optional
-        Strain tolerance of a hold at a reversal: the reported sample is the first one
-        within ``hold_tol`` of the extreme. Default: three times the strain noise (0 for
-        noise-free data: the first sample attaining the extreme). Must be below
+        Strain tolerance of a hold at a reversal: five or more samples within
+        ``hold_tol`` of the extreme make a hold, reported by its first sample. Default:
+        three times the strain noise (0 for noise-free data). Must be below
         ``threshold``.
 
     Returns
@@ -99,11 +102,13 @@ def turning_points(strain, *, threshold: float | None = None, hold_tol: float | 
     Hysteresis (zig-zag) detection: after a rise, the running maximum
     :math:`\epsilon_{hi}` is a peak once :math:`\epsilon_{hi} - \epsilon_k > \Delta`; the
     running minimum after a fall is a valley once :math:`\epsilon_k - \epsilon_{lo} >
-    \Delta`. Noise and wiggles smaller than :math:`\Delta` never make a reversal. At a
-    hold (a plateau at the extreme) the reversal is the **first sample of the hold**,
-    i.e. the first sample since the previous reversal with
-    :math:`|\epsilon_k - \epsilon_{hi}| \le` ``hold_tol``; the hold belongs to the
-    following path, where it adds no area in strain. The noise level is estimated from
+    \Delta`. Noise and wiggles smaller than :math:`\Delta` never make a reversal. The
+    reported sample is the extreme itself (its first sample on a tie) or, at a hold, the
+    **first sample of the hold**: when at least five samples between the previous
+    reversal and the confirmation lie within ``hold_tol`` of the extreme, the first of
+    them. The hold then belongs to the following path, where it adds no area in strain.
+    (Taking the first near-extreme sample also at a sharp reversal would, with noise,
+    sometimes pick the sample before the extreme.) The noise level is estimated from
     second differences (median absolute deviation), so that ramps and reversals do not
     count as noise.
     """
@@ -113,8 +118,8 @@ def turning_points(strain, *, threshold: float | None = None, hold_tol: float | 
 
 
 def reduce_cycles(
-    strain,
-    stress,
+    strain: ArrayLike,
+    stress: ArrayLike,
     strain_max: float,
     strain_min: float,
     *,
@@ -198,7 +203,8 @@ def reduce_cycles(
         tail = strain[peaks[-1] :]
         if abs(float(tail.min()) - eps_min) <= threshold:
             end = peaks[-1] + int(np.argmin(tail))
-            valleys = np.append(valleys, plateau_start(strain, peaks[-1], end, hold_tol, -1))
+            valley = plateau_start(strain, peaks[-1], end, strain.size, hold_tol, -1)
+            valleys = np.append(valleys, valley)
         else:
             peaks = peaks[:-1]
     if peaks.size == 0:
@@ -255,7 +261,7 @@ def _check_levels(
             )
 
 
-def stabilization_cycle(peaks, tolerance: float = 0.01) -> int | None:
+def stabilization_cycle(peaks: ArrayLike, tolerance: float = 0.01) -> int | None:
     r"""First cycle whose peak stress changed by less than ``tolerance`` (Ch. 4.4).
 
     Parameters

@@ -197,46 +197,56 @@ def summarize_tests(cfg: WorkflowConfig, results_dir: str | Path) -> dict[str, p
 
 
 def _strain_levels(cfg: WorkflowConfig, table: pd.DataFrame, settings: dict) -> pd.DataFrame:
-    """Ch. 4.3's rule per formulation from its virgin monotonic and unloading tests."""
+    """Ch. 4.3's rule per formulation from its virgin monotonic and unloading tests.
+
+    With an ultimate strength the maximum level is the 80 % rule and the unloading tests
+    from that level give the lower bound of the minimum level. Without one (85-30 within
+    30 %), each unloading test is a candidate maximum level with its own residual strain,
+    as the thesis did with 85-30-03/04/05 (Fig. 4.9).
+    """
     rows = []
     virgin = table[table["state"] == "virgin"]
+    options = {
+        "ultimate_fraction": settings["ultimate_fraction"],
+        "min_fraction": settings["min_level_fraction"],
+    }
     for formulation, group in virgin.groupby("formulation", sort=True):
         mono = group[group["kind"] == "monotonic"]
-        ultimate = mono.get("ultimate_strain_1", pd.Series(dtype=float)).dropna()
+        ultimate = mono.get("ultimate_strain_1", pd.Series(dtype=float)).dropna().to_numpy()
         unloading = group[group["kind"] == "loading_unloading"]
-        cyclic_tests = cfg.tests[
+        used = cfg.tests[
             (cfg.tests["kind"] == "cyclic")
-            & cfg.tests["specimen_id"].map(cfg.specimens["formulation"]).eq(formulation)
             & (cfg.tests["state"] == "virgin")
+            & cfg.tests["specimen_id"].map(cfg.specimens["formulation"]).eq(formulation)
         ]
-        row: dict[str, Any] = {
+        base = {
             "formulation": formulation,
             "n_monotonic": int(len(mono)),
             "n_with_ultimate": int(len(ultimate)),
-            "mean_ultimate_strain_1": float(ultimate.mean()) if len(ultimate) else None,
+            "used_strain_max": ", ".join(f"{v:g}" for v in used["strain_max"]),
+            "used_strain_min": ", ".join(f"{v:g}" for v in used["strain_min"]),
         }
-        residual = None
         if len(ultimate):
-            eps_max = cyclic.recommend_strain_levels(
-                ultimate.to_numpy(),
-                ultimate_fraction=settings["ultimate_fraction"],
-                min_fraction=settings["min_level_fraction"],
-            )["strain_max"]
-            # the unloading tests from the recommended maximum give the lower bound
-            near = unloading[np.isclose(unloading["max_strain_1"], eps_max, atol=0.01)]
-            if "residual_strain_1" in near and near["residual_strain_1"].notna().any():
-                residual = float(near["residual_strain_1"].mean())
-            rec = cyclic.recommend_strain_levels(
-                ultimate.to_numpy(),
-                residual_strain=residual,
-                ultimate_fraction=settings["ultimate_fraction"],
-                min_fraction=settings["min_level_fraction"],
-            )
+            eps_max = cyclic.recommend_strain_levels(ultimate, **options)["strain_max"]
+            candidates = [("80 % of mean ultimate strain", eps_max, ultimate)]
+        else:
+            candidates = [
+                (f"unloading test {t}", round(m, 2), None)
+                for t, m in zip(unloading["test_id"], unloading["max_strain_1"], strict=True)
+            ]
+        for basis, eps_max, ult in candidates:
+            near = unloading[np.isclose(unloading["max_strain_1"], eps_max, atol=0.005)]
+            residuals = near.get("residual_strain_1", pd.Series(dtype=float)).dropna()
+            residual = float(residuals.mean()) if len(residuals) else None
+            if ult is not None:
+                rec = cyclic.recommend_strain_levels(ult, residual_strain=residual, **options)
+            else:
+                rec = cyclic.recommend_strain_levels(
+                    residual_strain=residual, strain_max=eps_max, **options
+                )
+            row = {**base, "basis": basis, "residual_strain_1": residual}
             row.update({f"recommended_{k}": v for k, v in rec.items()})
-        row["residual_strain_1"] = residual
-        row["used_strain_max"] = ", ".join(f"{v:g}" for v in cyclic_tests["strain_max"])
-        row["used_strain_min"] = ", ".join(f"{v:g}" for v in cyclic_tests["strain_min"])
-        rows.append(row)
+            rows.append(row)
     return pd.DataFrame(rows)
 
 

@@ -107,7 +107,7 @@ def _rubber_figure(path: Path) -> dict:
     ax_a.set(xlabel=r"$\gamma/2R$", ylabel=r"$a/R$, $a'/R$", title="(b) contact radius")
     ax_f.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, metadata={"Software": "compax", "Creation Time": None})
     plt.close(fig)
     return {
         "path": str(path),
@@ -143,7 +143,7 @@ def _semimechanistic_figure(path: Path, loading: str) -> dict:
         axes[2].set_ylim(0.0, 10.0)
     axes[0].legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, metadata={"Software": "compax", "Creation Time": None})
     plt.close(fig)
     name = {"SC": "simple", "DC": "die (primary contacts)", "HC": "hydrostatic"}[loading]
     figure = {"SC": "3.19", "DC": "3.20", "HC": "3.21"}[loading]

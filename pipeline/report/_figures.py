@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 
 import matplotlib
@@ -32,7 +32,8 @@ def cyclic_curves(
     curves: Mapping[str, pd.DataFrame], states: Mapping[str, str], title: str, path: Path
 ) -> Path:
     """Cyclic stress–strain curves, one panel per state (as Fig. 4.12)."""
-    order = [s for s in ("virgin", "aged") if s in states.values()]
+    present = {states[test_id] for test_id in curves}
+    order = [s for s in ("virgin", "aged") if s in present]
     fig, axes = plt.subplots(1, len(order), figsize=(5.2 * len(order), 3.8), squeeze=False)
     for ax, state in zip(axes[0], order, strict=True):
         for test_id, curve in curves.items():
@@ -124,7 +125,7 @@ def monotonic_curves(
 def _level_lines(ax: plt.Axes, levels: Mapping[str, float | None]) -> None:
     styles = {
         "strain_max": ("--", "recommended ε_max,cyclic"),
-        "strain_min_upper": ("-.", "upper bound of ε_min,cyclic"),
+        "strain_min_upper_bound": ("-.", "upper bound of ε_min,cyclic"),
         "strain_min": (":", "suggested ε_min,cyclic"),
     }
     for key, (style, label) in styles.items():
@@ -156,8 +157,3 @@ def formulation_comparison(
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
     return _save(fig, path)
-
-
-def figure_names(values: Sequence[str]) -> list[str]:
-    """File-system safe names for figure files."""
-    return ["".join(c if c.isalnum() or c in "-_" else "_" for c in v) for v in values]

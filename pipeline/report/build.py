@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +49,7 @@ def build_report(cfg: WorkflowConfig, results: str | Path, out_dir: str | Path) 
     with atomic_directory(out_dir) as tmp:
         (tmp / "figures").mkdir()
         context = _context(cfg, tests_dir, tmp / "figures")
+        context["contact_figures"] = _contact(results / "contact", tmp / "figures")
         template = jinja2.Environment(
             loader=jinja2.FileSystemLoader(TEMPLATES), autoescape=True
         ).get_template("index.html")
@@ -103,10 +105,10 @@ def _context(cfg: WorkflowConfig, tests_dir: Path, fig_dir: Path) -> dict[str, A
         rows = summary.set_index("test_id")
         mono = [t for t in ids if tests.loc[t, "kind"] == "monotonic"]
         unload = [t for t in ids if tests.loc[t, "kind"] == "loading_unloading"]
-        level_row = levels.set_index("formulation").loc[formulation].to_dict()
+        level_row = levels[levels["formulation"] == formulation].iloc[0].to_dict()
         recommended = {
             key: level_row.get(f"recommended_{key}")
-            for key in ("strain_max", "strain_min_upper", "strain_min")
+            for key in ("strain_max", "strain_min_upper_bound", "strain_min")
         }
         if mono or unload:
             figs.append(
@@ -143,7 +145,7 @@ def _context(cfg: WorkflowConfig, tests_dir: Path, fig_dir: Path) -> dict[str, A
     )
     return {
         "version": __version__,
-        "specimens": _html_table(cfg.specimens.reset_index(drop=True)),
+        "specimens": _html_table(cfg.specimens.reset_index(drop=True), "{:.6g}"),
         "tests": _html_table(_test_table(summary)),
         "comparison": _html_table(_comparison_table(summary, levels)),
         "levels": _html_table(_levels_table(levels)),
@@ -152,6 +154,18 @@ def _context(cfg: WorkflowConfig, tests_dir: Path, fig_dir: Path) -> dict[str, A
         "comparison_figure": comparison_figure,
         "provenance": _provenance(cfg, tests),
     }
+
+
+def _contact(contact_dir: Path, fig_dir: Path) -> list[dict]:
+    """Copy the contact-law figures into the report (self-contained) and list them."""
+    index = contact_dir / "figures.json"
+    if not index.exists():
+        return []
+    figures = json.loads(index.read_text(encoding="utf-8"))["figures"]
+    for figure in figures:
+        shutil.copy(contact_dir / figure["path"], fig_dir / figure["path"])
+        figure["src"] = f"figures/{figure['path']}"
+    return figures
 
 
 def _get(rows: pd.DataFrame, test_id: str, column: str) -> float | None:
@@ -186,25 +200,33 @@ def _test_table(summary: pd.DataFrame) -> pd.DataFrame:
 
 
 def _comparison_table(summary: pd.DataFrame, levels: pd.DataFrame) -> pd.DataFrame:
-    """One row per formulation: the quantities Ch. 4.3–4.4 and 6.2 compare."""
+    """One row per formulation: the quantities Ch. 4.3–4.4 and 6.2 compare.
+
+    The cyclic columns describe the formulation's main virgin cyclic test: the one whose
+    specimen was also tested after ageing (Ch. 4.4), else the first in the sheet.
+    """
     rows = []
+    aged_specimens = set(summary.loc[summary["state"] == "aged", "specimen_id"])
     for formulation, group in summary.groupby("formulation", sort=True):
         virgin_cyclic = group[(group["kind"] == "cyclic") & (group["state"] == "virgin")]
+        main = virgin_cyclic[virgin_cyclic["specimen_id"].isin(aged_specimens)]
+        main = main if len(main) else virgin_cyclic
         mono = group[group["kind"] == "monotonic"]
-        row = {"formulation": formulation}
+        row: dict[str, Any] = {"formulation": formulation}
         if "ultimate_stress_MPa" in mono:
             row["mean ultimate (MPa)"] = mono["ultimate_stress_MPa"].mean()
             row["mean ε at ultimate"] = mono["ultimate_strain_1"].mean()
             row["monotonic tests without ultimate"] = int(mono["ultimate_stress_MPa"].isna().sum())
-        if len(virgin_cyclic):
-            row["apparent stiffness range (MPa)"] = (
-                f"{virgin_cyclic['min_apparent_stiffness_MPa'].min():.2f}–"
-                f"{virgin_cyclic['max_apparent_stiffness_MPa'].max():.2f}"
+        if len(main):
+            test = main.iloc[0]
+            row["cyclic test"] = test["test_id"]
+            row["apparent stiffness (MPa)"] = (
+                f"{test['min_apparent_stiffness_MPa']:.2f}–{test['max_apparent_stiffness_MPa']:.2f}"
             )
-            row["1st peak (MPa)"] = virgin_cyclic["first_peak_stress_MPa"].iloc[0]
-            row["last/1st peak"] = virgin_cyclic["last_to_first_peak_ratio"].iloc[0]
-            row["cum. energy (MJ/m³)"] = virgin_cyclic["cumulative_energy_MJ_m3"].iloc[0]
-            row["stabilized at cycle"] = virgin_cyclic["stabilization_cycle"].iloc[0]
+            row["1st peak (MPa)"] = test["first_peak_stress_MPa"]
+            row["last/1st peak"] = test["last_to_first_peak_ratio"]
+            row["cum. energy (MJ/m³)"] = test["cumulative_energy_MJ_m3"]
+            row["stabilized at cycle"] = test["stabilization_cycle"]
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -212,10 +234,12 @@ def _comparison_table(summary: pd.DataFrame, levels: pd.DataFrame) -> pd.DataFra
 def _levels_table(levels: pd.DataFrame) -> pd.DataFrame:
     names = {
         "formulation": "formulation",
-        "mean_ultimate_strain_1": "mean ε_ultimate",
+        "basis": "ε_max from",
+        "recommended_mean_ultimate_strain": "mean ε_ultimate",
         "recommended_strain_max": "ε_max,cyclic",
-        "recommended_strain_min_upper": "ε_min upper bound (2/3 ε_max)",
+        "recommended_strain_min_upper_bound": "ε_min upper bound (2/3 ε_max)",
         "residual_strain_1": "residual ε (lower bound)",
+        "recommended_feasible": "feasible",
         "recommended_strain_min": "suggested ε_min",
         "used_strain_max": "ε_max used",
         "used_strain_min": "ε_min used",
@@ -226,11 +250,16 @@ def _levels_table(levels: pd.DataFrame) -> pd.DataFrame:
 
 def _ageing_table(ageing: pd.DataFrame) -> pd.DataFrame:
     """The mean % change rows of the virgin-vs-aged comparison (as Ch. 4.4.2 quotes)."""
-    if "cycle" in ageing.columns:
-        mean = ageing[ageing["cycle"].astype(str) == "mean"]
-        if len(mean):
-            return mean.drop(columns=["cycle"])
-    return ageing
+    mean = ageing[ageing["cycle"].astype(str) == "mean"].drop(columns=["cycle"])
+    names = {
+        "specimen_id": "specimen",
+        "peak_stress_MPa_change_pct": "peak stress",
+        "valley_stress_MPa_change_pct": "valley stress",
+        "apparent_stiffness_MPa_change_pct": "apparent stiffness",
+        "dissipated_energy_MJ_m3_change_pct": "dissipated energy per cycle",
+        "cumulative_energy_MJ_m3_change_pct": "cumulative energy",
+    }
+    return mean.rename(columns=names)
 
 
 def _provenance(cfg: WorkflowConfig, tests: pd.DataFrame) -> dict:

@@ -4,6 +4,7 @@
 rule report:
     input:
         tests=rules.summarize_tests.output,
+        contact=rules.contact_figures.output,
         curves=expand(f"{RESULTS}/tests/{{test}}/curve.nc", test=TESTS.index),
         sheets=CONFIG_FILES,
     output:

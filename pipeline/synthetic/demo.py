@@ -10,8 +10,11 @@ do not trigger the workflow again.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 from pathlib import Path
+
+import numpy as np
 
 from tqdm import tqdm
 
@@ -21,9 +24,9 @@ from pipeline.io import write_json_atomic
 from pipeline.io.mechanical import write_mts_csv
 from pipeline.synthetic.mechanical import (
     SyntheticSettings,
-    aged_parameters,
     noise_rng,
     programme_levels,
+    scaled_moduli,
     synthetic_test,
 )
 
@@ -45,10 +48,15 @@ def write_demo_tests(cfg: WorkflowConfig, *, progress: bool = True) -> list[Path
         specimen = cfg.specimen(row.specimen_id)
         formulation = specimen["formulation"]
         preset = cfg.formulation_of(row.specimen_id)["preset"]
-        params = mechanics.presets.load(preset)
+        # the same specimen keeps its scatter in every test (virgin and aged)
+        specimen_rng = noise_rng(seed, f"specimen {row.specimen_id}")
+        scatter = float(np.exp(specimen_rng.normal(0.0, settings.specimen_variability)))
+        offset = settings.toe_offset * (
+            1.0 + settings.toe_offset_spread * specimen_rng.uniform(-1.0, 1.0)
+        )
         factor = float(ageing.get(formulation, 1.0)) if row.state == "aged" else 1.0
-        if factor != 1.0:
-            params = aged_parameters(params, factor)
+        params = scaled_moduli(mechanics.presets.load(preset), scatter * factor)
+        test_settings = dataclasses.replace(settings, toe_offset=offset)
         height = _optional(row.height_mm) or float(specimen["height_mm"])
         levels = programme_levels(
             row.kind, row.strain_max, _optional(row.strain_min), _optional(row.n_cycles)
@@ -58,7 +66,7 @@ def write_demo_tests(cfg: WorkflowConfig, *, progress: bool = True) -> list[Path
             levels,
             height_mm=height,
             diameter_mm=float(specimen["diameter_mm"]),
-            settings=settings,
+            settings=test_settings,
             rng=noise_rng(seed, row.test_id),
             stop_when_unloaded=row.kind == "loading_unloading",
         )
@@ -86,7 +94,8 @@ def write_demo_tests(cfg: WorkflowConfig, *, progress: bool = True) -> list[Path
         truth[row.test_id] = {
             "preset": preset,
             "aged_modulus_factor": factor,
-            "toe_offset": settings.toe_offset,
+            "specimen_modulus_factor": scatter,
+            "toe_offset": offset,
             "toe_width": settings.toe_width,
             "levels": levels,
             "seed": seed,

@@ -39,6 +39,11 @@ class SyntheticSettings:
         Strain over which the mating closes (the toe's rounding); must be > 0.
     force_noise_N, displacement_noise_mm : float
         Standard deviations of the Gaussian load-cell and displacement noise.
+    specimen_variability : float
+        Standard deviation of the log of a per-specimen modulus factor (specimen-to-specimen
+        scatter of the stress level); 0 for none.
+    toe_offset_spread : float
+        Relative half-width of the uniform per-specimen scatter of the mating offset.
     """
 
     strain_rate_per_s: float = 0.001
@@ -47,6 +52,8 @@ class SyntheticSettings:
     toe_width: float = 0.003
     force_noise_N: float = 0.25
     displacement_noise_mm: float = 0.0005
+    specimen_variability: float = 0.0
+    toe_offset_spread: float = 0.0
 
     @classmethod
     def from_config(cls, section: dict) -> SyntheticSettings:
@@ -96,11 +103,13 @@ def mating_strain(strain: np.ndarray, offset: float, width: float) -> np.ndarray
     return width * (np.logaddexp(0.0, x) - np.logaddexp(0.0, -offset / width))
 
 
-def aged_parameters(params: mechanics.EndochronicParameters, factor: float):
-    """The explicitly synthetic aged state: every shear modulus μ_k, μ_ij scaled by ``factor``.
+def scaled_moduli(params: mechanics.EndochronicParameters, factor: float):
+    """The parameters with every shear modulus μ_k, μ_ij scaled by ``factor``.
 
-    The thesis measures the aged response (Ch. 4.4.2) but has no ageing law; this is a
-    documented stand-in so that the virgin-vs-aged comparison has something to compare.
+    Scaling all moduli scales the stress of any strain path by ``factor`` (Eqs 5.29,
+    5.39–5.40 are linear in the moduli; Δz and D depend on the strain path only). It is
+    used for the explicitly synthetic aged state — the thesis measures the aged response
+    (Ch. 4.4.2) but has no ageing law — and for specimen-to-specimen variability.
     """
     data = params.to_dict()
     data["mu"] = [factor * v for v in data["mu"]]
@@ -108,9 +117,9 @@ def aged_parameters(params: mechanics.EndochronicParameters, factor: float):
     return type(params).from_dict(data)
 
 
-def noise_rng(seed: int, test_id: str) -> np.random.Generator:
-    """Independent, reproducible noise stream per test (stable across Python runs)."""
-    return np.random.default_rng([int(seed), zlib.crc32(test_id.encode("utf-8"))])
+def noise_rng(seed: int, name: str) -> np.random.Generator:
+    """Independent, reproducible random stream per test or specimen (stable across runs)."""
+    return np.random.default_rng([int(seed), zlib.crc32(name.encode("utf-8"))])
 
 
 def synthetic_test(

@@ -185,6 +185,7 @@ def phantom_labels(spec: PhantomSpec) -> np.ndarray:
 
 def _stamp_spheres(labels, rng, diameter_um, voxel_um, value, target_voxels) -> None:
     """Stamp spheres of ``value`` into binder voxels until ``target_voxels`` are reached."""
+    target_voxels = int(round(target_voxels))
     if target_voxels < 1:
         return
     binder = np.flatnonzero(labels.ravel() == 2)

@@ -81,7 +81,7 @@ def test_turning_points_of_a_triangle_wave_are_its_vertices():
 
 def test_turning_points_at_a_hold_are_the_first_sample_of_the_hold():
     vertices = [(0.0, 0.0), (EPS_MAX, 1.0), (EPS_MIN, 0.2), (EPS_MAX, 0.9), (EPS_MIN, 0.2)]
-    strain, _, at = polyline(vertices, [90, 40, 40, 40], holds=[25, 30, 25, 0])
+    strain, _, at = polyline(vertices, [90, 40, 40, 40], holds=[25, 2, 25, 0])
     np.testing.assert_array_equal(turning_points(strain), at[1:-1])
 
 
@@ -102,6 +102,15 @@ def test_turning_points_with_noise_and_holds():
     assert found.size == at.size - 2
     # within a couple of samples (1e-4 strain each) of the first sample of each hold
     assert np.max(np.abs(found - at[1:-1])) <= 2
+
+
+def test_turning_points_with_noise_at_sharp_reversals_are_the_vertices():
+    # noise (2e-5) well below the step (1e-4): the extreme itself, never a sample early
+    rng = np.random.default_rng(8)
+    vertices = [(0.0, 0.0)] + [(EPS_MAX, 0.0), (EPS_MIN, 0.0)] * 10
+    strain, _, at = polyline(vertices, [900] + [400] * 19)
+    noisy = strain + rng.normal(0.0, 2e-5, strain.size)
+    np.testing.assert_array_equal(turning_points(noisy), at[1:-1])
 
 
 def test_turning_points_of_a_monotonic_record_are_empty():
