@@ -16,34 +16,50 @@ similarity
     Similarity solution for rigid-plastic spheres and its ideally plastic limit (Eqs 3.3-3.15).
 semimechanistic
     Semi-mechanistic elasto-plastic law for SC, DC and HC (Ch. 3.4-3.6, Appendices C-E).
+design
+    Space-filling MaxPro design of materials and loadings for FE campaigns (Ch. 3.2).
+refit
+    Refitting the law's material-function constants to single-particle FE curves (Ch. 3.4).
 
 All laws are pure, vectorised functions of arrays; the hot kernels are compiled with numba.
 """
 
 from . import (
     curvature,
+    design,
     hertz,
     impingement,
     nonlocal_contact,
     radius_correction,
+    refit,
     semimechanistic,
     similarity,
 )
 from ._constants import LOADINGS, THESIS_CONSTANTS, MaterialConstants
+from .design import TABLE_3_1, Design, DesignBounds, maxpro_criterion, space_filling_design
+from .refit import ContactCurve
 from .semimechanistic import SemiMechanisticLaw, minimum_lambda, radius_coefficients
 
 __all__ = [
     "LOADINGS",
+    "TABLE_3_1",
     "THESIS_CONSTANTS",
+    "ContactCurve",
+    "Design",
+    "DesignBounds",
     "MaterialConstants",
     "SemiMechanisticLaw",
     "curvature",
+    "design",
     "hertz",
     "impingement",
+    "maxpro_criterion",
     "minimum_lambda",
     "nonlocal_contact",
     "radius_correction",
     "radius_coefficients",
+    "refit",
     "semimechanistic",
     "similarity",
+    "space_filling_design",
 ]

@@ -7,18 +7,14 @@ displacement :math:`\gamma`, one curve per material and loading configuration, s
 (and defaulting to) the thesis's values.  The stages follow the thesis's calibration order;
 each refits one group of constants and leaves the others as given:
 
-=========================  ==========================================  ====================
-stage                      constants (equation)                        curves used
-=========================  ==========================================  ====================
-:func:`fit_radius`         :math:`\alpha_i, \beta_i, \delta_i`           SC: per-curve
-                           (Eq. 3.19, Table 3.3)                         :math:`\mathcal{D}_i`
-                           :math:`b_i^\mathrm{DC}, b_i^\mathrm{HC}`     DC, HC radii
-                           (Eq. 3.19, Table 3.4)
-:func:`fit_peak`           ``h_max`` (Eq. 3.24),                       all, up to the
-                           ``gamma_h_max`` (Eq. 3.25)                  sampled maximum
-:func:`fit_softening`      ``q`` (Eq. 3.44), ``r`` (Eq. 3.45)          SC hardness
-:func:`fit_compressibility` ``l`` (Eq. 3.52)                           DC, HC hardness
-=========================  ==========================================  ====================
+* :func:`fit_radius`: :math:`\alpha_i, \beta_i, \delta_i` (Eq. 3.19, Table 3.3) from the
+  per-curve :math:`\mathcal{D}_i` of the simple-compression (SC) radii, then
+  :math:`b_i^\mathrm{DC}, b_i^\mathrm{HC}` (Eq. 3.19, Table 3.4) from the DC and HC radii.
+* :func:`fit_peak`: ``h_max`` (Eq. 3.24) and ``gamma_h_max`` (Eq. 3.25) from the hardness of
+  all curves up to their first sampled maximum.
+* :func:`fit_softening`: ``q`` (Eq. 3.44) and ``r`` (Eq. 3.45) from the SC hardness.
+* :func:`fit_compressibility`: ``l`` (Eq. 3.52) from the DC and HC hardness beyond the
+  minimum.
 
 :func:`refit` runs the four stages in this order.  The radius stage is linear in
 :math:`\mathcal{D}_i` for each curve (Eq. 3.17) and in :math:`(b_i^\mathrm{LC})^{i/2}` for each
@@ -57,6 +53,9 @@ __all__ = [
 # residual of a trial constant set for which the law cannot be built (lambda < lambda_min,
 # regimes out of order): large against any hardness misfit, so the optimiser steps back
 _INVALID = 1.0e3
+# each evaluation builds the law of every curve; noise-free data converge in ~10 evaluations,
+# noisy data stop at this cap with the misfit at the noise level
+_MAX_NFEV = 40
 
 
 @dataclass(frozen=True)
@@ -219,7 +218,10 @@ def fit_radius(
         rows = []
         for c in confined:
             m = np.array(
-                [_material_function(np.array(p), c.lam) for p in zip(alpha, beta, delta, strict=True)]
+                [
+                    _material_function(np.array(p), c.lam)
+                    for p in zip(alpha, beta, delta, strict=True)
+                ]
             )
             rows.append(_radius_basis(c.gamma, c.R) * m)
         basis = np.vstack(rows)
@@ -241,10 +243,13 @@ def _fit_hardness(
     split = np.cumsum(sizes)[:-1]
 
     def constants(p: NDArray) -> MaterialConstants:
-        groups = np.split(p, split)
-        return replace(base, **{f: tuple(float(v) for v in g) for f, g in zip(fields, groups)})
+        groups = zip(fields, np.split(p, split), strict=True)
+        return replace(base, **{f: tuple(float(v) for v in g) for f, g in groups})
 
-    data = [(c, c.gamma[m], c.hardness[m] / np.sqrt(m.sum())) for c, m in zip(curves, masks)]
+    data = [
+        (c, c.gamma[m], c.hardness[m] / np.sqrt(m.sum()))
+        for c, m in zip(curves, masks, strict=True)
+    ]
     n_res = sum(d[1].size for d in data)
 
     def residuals(p: NDArray) -> NDArray:
@@ -267,6 +272,7 @@ def _fit_hardness(
         xtol=1e-12,
         ftol=1e-12,
         gtol=1e-12,
+        max_nfev=_MAX_NFEV,
     )
     return constants(result.x)
 
@@ -286,7 +292,7 @@ def _first_peak(hardness: NDArray) -> int:
 def fit_peak(
     curves: Sequence[ContactCurve], base: MaterialConstants = THESIS_CONSTANTS
 ) -> MaterialConstants:
-    r"""Refit :math:`\bar H_\mathrm{max}(\lambda)` and :math:`\gamma|_{\bar H_\mathrm{max}}(\lambda)`.
+    r"""Refit the peak functions :math:`\bar H_\mathrm{max}(\lambda)`, :math:`\gamma|_{\bar H_\mathrm{max}}`.
 
     Parameters
     ----------
@@ -407,11 +413,24 @@ def refit(
     -------
     MaterialConstants
         :func:`fit_radius`, :func:`fit_peak`, :func:`fit_softening` and
-        :func:`fit_compressibility` applied in turn (Eqs 3.19, 3.24-3.25, 3.44-3.45, 3.52).
+        :func:`fit_compressibility` applied in turn (Eqs 3.19, 3.24-3.25, 3.44-3.45, 3.52),
+        with, when simple-compression curves are given, a joint refit of ``h_max``,
+        ``gamma_h_max``, ``q`` and ``r`` (whole SC curves, confined curves up to their
+        maximum) before the last stage.
     """
     constants = fit_radius(curves, base)
     constants = fit_peak(curves, constants)
     constants = fit_softening(curves, constants)
+    if any(c.loading == "SC" for c in curves):
+        # joint polish: the fully plastic curves also locate the maximum, which the
+        # flat top of H leaves poorly determined from the pre-peak samples alone
+        masks = [
+            np.ones(c.gamma.size, dtype=bool)
+            if c.loading == "SC"
+            else np.arange(c.gamma.size) < _first_peak(c.hardness)
+            for c in curves
+        ]
+        constants = _fit_hardness(curves, constants, ("h_max", "gamma_h_max", "q", "r"), masks)
     return fit_compressibility(curves, constants)
 
 
@@ -424,7 +443,22 @@ def law_curve(
     gamma: ArrayLike,
     constants: MaterialConstants = THESIS_CONSTANTS,
 ) -> ContactCurve:
-    """The law's own curve at ``gamma`` (mm), e.g. to test a refit on known constants."""
+    r"""The law's own radius and hardness curve, e.g. ground truth for testing a refit.
+
+    Parameters
+    ----------
+    E, nu, sigma_y, R, loading
+        As for :class:`~contact.semimechanistic.SemiMechanisticLaw`.
+    gamma : (n,) array_like
+        Increasing contact displacements inside (0, 2R), mm.
+    constants : MaterialConstants
+        Constants of the law (the thesis's by default).
+
+    Returns
+    -------
+    ContactCurve
+        *a* (Eq. 3.17) and :math:`\bar H` (Eqs 3.20-3.53) at ``gamma``.
+    """
     law = SemiMechanisticLaw(E, nu, sigma_y, R, loading, constants)
     gamma = np.asarray(gamma, dtype=float)
     a, H, _, _ = law.evaluate(gamma)

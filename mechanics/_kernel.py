@@ -3,9 +3,13 @@ r"""Numba kernel of the uniaxial endochronic-damage model (thesis Ch. 5.3, 5.4.1
 The kernel is a pure function on flat float64 arrays so that a calibration can call it
 millions of times without Python overhead: it allocates a few length-N work arrays once per
 call and nothing inside the loop over load steps. Per step it takes one logarithm of
-:math:`\lambda_3` and one exponential per Ogden term; every other power of the stretch is a
-product of those (:math:`\lambda^{\alpha-2} = \lambda^\alpha/\lambda^2`,
-:math:`\lambda^{1-\alpha/2} = \lambda\,(\lambda^{\alpha})^{-1/2}`, …).
+:math:`\lambda_3` and one exponential per Ogden term, :math:`r = \lambda^{-\alpha/2}`;
+every other power of the stretch follows by products (:math:`\lambda^\alpha = r^{-2}`,
+:math:`\lambda^{1-\alpha/2} = \lambda r`, :math:`\lambda^{\alpha-2} = \lambda^\alpha/\lambda^2`,
+:math:`\lambda^{2-\alpha/2} = \lambda^2 r`, :math:`\lambda^{\alpha-4} =
+\lambda^\alpha/\lambda^4`). The intrinsic-time factor
+:math:`E = e^{-\beta_c (z - z_\mathrm{ref})}` is carried from step to step, and the
+damage uses :math:`\tanh` from one exponential.
 
 History rows written by :func:`uniaxial_history` (``HISTORY_ROWS``): damage :math:`D`,
 intrinsic time :math:`z`, :math:`z_\mathrm{ref}`, scale function :math:`f(z)`,
@@ -27,8 +31,9 @@ _TRANSIENT_NEGLIGIBLE = 1e-17
 _NEWTON_RTOL = 1e-9
 _BISECTION_RTOL = 4e-16
 _NEWTON_MAXITER = 200
-# IEEE semantics except fused multiply-add; no ZeroDivisionError checks in the loop.
-_JIT = {"cache": True, "error_model": "numpy", "fastmath": {"contract"}}
+# IEEE semantics except fused multiply-add; no ZeroDivisionError checks in the loop; the
+# GIL is released so that threads can run several simulations at once.
+_JIT = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract"}}
 
 
 @njit(**_JIT)
@@ -264,9 +269,9 @@ def _integrate(
         b11 = 0.0
         b33 = 0.0
         for k in range(M):
-            t = math.exp(alpha[k] * L)
-            b11 += mu[k] / math.sqrt(t)
-            b33 += mu[k] * t
+            r = math.exp(-0.5 * alpha[k] * L)
+            b11 += mu[k] * r
+            b33 += mu[k] / (r * r)
         b11 *= lam
         b33 *= inv_lam2
 
@@ -278,8 +283,8 @@ def _integrate(
             c11 = 0.0
             c33 = 0.0
             for i in range(P):
-                t = math.exp(branch_alpha[j, i] * L)
-                r = 1.0 / math.sqrt(t)
+                r = math.exp(-0.5 * branch_alpha[j, i] * L)  # lam^(-alpha/2)
+                t = 1.0 / (r * r)  # lam^alpha
                 a11 += branch_mu[j, i] * r
                 a33 += branch_mu[j, i] * t
                 c11 += mu_am2[j, i] * r
@@ -310,7 +315,7 @@ def _integrate(
         inv_lam_old = inv_lam
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def uniaxial_stress(
     lam3,
     mu,
@@ -351,6 +356,13 @@ def uniaxial_stress(
     out : (n,) float64 ndarray
         Receives the nominal stress :math:`\sigma_n = -\lambda_{3,n} S_{33,n}`, MPa,
         compression positive.
+
+    Notes
+    -----
+    The equations are those of :func:`mechanics.simulate_uniaxial`, which validates the
+    input and calls this kernel; a calibration may call it directly with
+    ``uniaxial_stress(lam3, *params.kernel_arguments(), params.damage, False, out)``
+    and reuse ``lam3`` and ``out``. Inputs are not checked here.
     """
     _integrate(
         lam3,
@@ -373,7 +385,7 @@ def uniaxial_stress(
     )
 
 
-@njit(cache=True)
+@njit(**_JIT)
 def uniaxial_history(
     lam3,
     mu,

@@ -29,8 +29,8 @@ def strain_path(levels: Sequence[float], step: float = 1e-4) -> np.ndarray:
 
     Examples
     --------
-    >>> strain_path([0.0003, 0.0001], step=1e-4)
-    array([0.    , 0.0001, 0.0002, 0.0003, 0.0002, 0.0001])
+    >>> strain_path([0.3, 0.1], step=0.1)
+    array([0. , 0.1, 0.2, 0.3, 0.2, 0.1])
     """
     if not (math.isfinite(step) and step > 0.0):
         raise ValueError(f"step: expected a positive strain increment, got {step}")

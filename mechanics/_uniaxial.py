@@ -174,16 +174,24 @@ def simulate_uniaxial_history(
     *,
     initial_internal_stress: InitialInternalStress = "zero",
 ) -> UniaxialHistory:
-    """Stress and internal variables along a uniaxial strain path.
+    r"""Stress and internal variables along a uniaxial strain path.
 
     Same model, arguments and conventions as :func:`simulate_uniaxial`; also returns the
-    damage :math:`D`, the intrinsic time :math:`z`, :math:`z_\\mathrm{ref}`, the scale
-    function :math:`f(z)` (e.g. for Fig. 6.3), :math:`\\phi` and :math:`\\phi^\\mathrm{max}`
+    damage :math:`D`, the intrinsic time :math:`z`, :math:`z_\mathrm{ref}`, the scale
+    function :math:`f(z)` (e.g. for Fig. 6.3), :math:`\phi` and :math:`\phi^\mathrm{max}`
     after each step.
+
+    Parameters
+    ----------
+    params : EndochronicParameters
+    strain : (n,) array_like of float
+        Nominal strain path (see :func:`simulate_uniaxial`).
+    initial_internal_stress : {"zero", "elastic"}, default "zero"
 
     Returns
     -------
     UniaxialHistory
+        Arrays of length n; ``stress`` equals :func:`simulate_uniaxial` exactly.
     """
     strain = np.array(strain, dtype=float)
     lam3 = _stretch(strain)

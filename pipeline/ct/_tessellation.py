@@ -236,65 +236,121 @@ def radial_tessellation(
     axis = _as_axis(axis)
     if axis is None:
         axis = fit_axis(slice_centroids(labels)[0])
-
-    w = ring_width_mm / voxel_size_mm
-    r_max = n_rings * w
-    for z in (0, nz - 1):
-        cy, cx = axis.at(z)
-        if cy - r_max < -0.5 or cx - r_max < -0.5 or cy + r_max > ny - 0.5 or cx + r_max > nx - 0.5:
-            raise InputError(
-                f"tessellation: the r_max = {r_max_mm} mm circle about the specimen axis "
-                f"(row {cy:.1f}, column {cx:.1f} in slice {z}) leaves the {ny} x {nx} field "
-                "of view; expected the specimen centred in the image"
-            )
-
-    n_elements = n_sectors * n_rings
-    n_labels = len(PHASES) + 1
-    counts = np.zeros((n_discs, n_elements, n_labels), dtype=np.int64)
-    disc_of_slice = (np.arange(nz) * n_discs // nz).astype(np.int64)
-    sy, sx = axis.slope_yx
-    map_center = None
-    element_map = None
+    accumulator = TessellationAccumulator(
+        labels.shape,
+        voxel_size_mm,
+        axis,
+        n_discs=n_discs,
+        n_sectors=n_sectors,
+        ring_width_mm=ring_width_mm,
+        r_max_mm=r_max_mm,
+    )
     for z0 in range(0, nz, _SLAB):
-        block = np.ascontiguousarray(labels[z0 : z0 + _SLAB], dtype=np.uint8)
-        # One element map per slab unless the tilted axis moves by more than the tolerance.
-        c_first, c_last = np.array(axis.at(z0)), np.array(axis.at(z0 + block.shape[0] - 1))
+        accumulator.add(z0, np.asarray(labels[z0 : z0 + _SLAB]))
+    return accumulator.dataset()
+
+
+class TessellationAccumulator:
+    """Streaming form of :func:`radial_tessellation`: add label slabs, then ``dataset()``.
+
+    Parameters are those of :func:`radial_tessellation` with the axis required, plus the
+    full ``shape`` of the label volume (for the disc boundaries).
+    """
+
+    def __init__(
+        self,
+        shape: tuple[int, int, int],
+        voxel_size_mm: float,
+        axis,
+        *,
+        n_discs: int = 3,
+        n_sectors: int = 20,
+        ring_width_mm: float = 0.6,
+        r_max_mm: float = 12.0,
+    ):
+        self.shape = tuple(int(s) for s in shape)
+        nz, ny, nx = self.shape
+        self.voxel_size_mm = float(voxel_size_mm)
+        self.axis = _as_axis(axis)
+        self.n_discs, self.n_sectors = int(n_discs), int(n_sectors)
+        self.ring_width_mm = float(ring_width_mm)
+        self.n_rings = int(round(r_max_mm / ring_width_mm))
+        self.w = ring_width_mm / voxel_size_mm
+        r_max = self.n_rings * self.w
+        for z in (0, nz - 1):
+            cy, cx = self.axis.at(z)
+            if (
+                cy - r_max < -0.5
+                or cx - r_max < -0.5
+                or cy + r_max > ny - 0.5
+                or cx + r_max > nx - 0.5
+            ):
+                raise InputError(
+                    f"tessellation: the r_max = {r_max_mm} mm circle about the specimen axis "
+                    f"(row {cy:.1f}, column {cx:.1f} in slice {z}) leaves the {ny} x {nx} "
+                    "field of view; expected the specimen centred in the image"
+                )
+        self.n_elements = self.n_sectors * self.n_rings
+        self.counts = np.zeros((self.n_discs, self.n_elements, len(PHASES) + 1), dtype=np.int64)
+        self.disc_of_slice = (np.arange(nz) * self.n_discs // nz).astype(np.int64)
+        self._map_center = None
+        self._map = None
+
+    def _maps(self, z0: int, z1: int) -> np.ndarray:
+        ny, nx = self.shape[1:]
+        sy, sx = self.axis.slope_yx
+        c_first, c_last = np.array(self.axis.at(z0)), np.array(self.axis.at(z1 - 1))
         if np.max(np.abs(c_last - c_first)) <= _MAP_TOLERANCE_VOX:
+            # One element map per slab while the tilted axis moves less than the tolerance.
             center = 0.5 * (c_first + c_last)
-            if map_center is None or np.max(np.abs(center - map_center)) > _MAP_TOLERANCE_VOX:
-                map_center = center
-                element_map = _element_map(
-                    ny, nx, center[0], center[1], sy, sx, w, n_rings, n_sectors
+            if self._map_center is None or (
+                np.max(np.abs(center - self._map_center)) > _MAP_TOLERANCE_VOX
+            ):
+                self._map_center = center
+                self._map = _element_map(
+                    ny, nx, center[0], center[1], sy, sx, self.w, self.n_rings, self.n_sectors
                 )[None]
-            maps = element_map
-        else:
-            maps = np.stack(
-                [
-                    _element_map(ny, nx, *axis.at(z), sy, sx, w, n_rings, n_sectors)
-                    for z in range(z0, z0 + block.shape[0])
-                ]
-            )
-            map_center = None
-        counts += _count_elements(
-            block, maps, disc_of_slice[z0 : z0 + block.shape[0]], n_discs, n_elements, n_labels
+            return self._map
+        return np.stack(
+            [
+                _element_map(ny, nx, *self.axis.at(z), sy, sx, self.w, self.n_rings,
+                             self.n_sectors)
+                for z in range(z0, z1)
+            ]
         )
 
-    counts = counts.reshape(n_discs, n_sectors, n_rings, n_labels)
-    specimen = counts[..., 1:].sum(axis=-1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        fraction = counts[..., 1:] / specimen[..., None]
-    fraction = np.moveaxis(fraction, -1, 0)
+    def add(self, z0: int, block: np.ndarray) -> None:
+        """Count the labels of slices ``z0 … z0 + len(block) − 1``."""
+        block = np.ascontiguousarray(block, dtype=np.uint8)
+        z1 = z0 + block.shape[0]
+        self.counts += _count_elements(
+            block,
+            self._maps(z0, z1),
+            self.disc_of_slice[z0:z1],
+            self.n_discs,
+            self.n_elements,
+            len(PHASES) + 1,
+        )
 
-    edges = np.arange(n_rings + 1) * ring_width_mm
-    height = nz * voxel_size_mm
-    element_volume = np.pi * np.diff(edges**2) / n_sectors * height / n_discs
-    coverage = specimen * voxel_size_mm**3 / element_volume
-    disc_edges = np.array([np.flatnonzero(disc_of_slice == d)[[0, -1]] for d in range(n_discs)])
-
-    return _tessellation_dataset(
-        fraction, specimen, coverage, element_volume, edges, disc_edges, voxel_size_mm,
-        n_sectors, axis,
-    )
+    def dataset(self) -> xr.Dataset:
+        """The tessellation Dataset of the slabs added so far."""
+        nz = self.shape[0]
+        counts = self.counts.reshape(self.n_discs, self.n_sectors, self.n_rings, -1)
+        specimen = counts[..., 1:].sum(axis=-1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            fraction = counts[..., 1:] / specimen[..., None]
+        fraction = np.moveaxis(fraction, -1, 0)
+        edges = np.arange(self.n_rings + 1) * self.ring_width_mm
+        height = nz * self.voxel_size_mm
+        element_volume = np.pi * np.diff(edges**2) / self.n_sectors * height / self.n_discs
+        coverage = specimen * self.voxel_size_mm**3 / element_volume
+        disc_edges = np.array(
+            [np.flatnonzero(self.disc_of_slice == d)[[0, -1]] for d in range(self.n_discs)]
+        )
+        return _tessellation_dataset(
+            fraction, specimen, coverage, element_volume, edges, disc_edges,
+            self.voxel_size_mm, self.n_sectors, self.axis,
+        )
 
 
 def _tessellation_dataset(

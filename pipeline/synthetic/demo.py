@@ -108,7 +108,7 @@ def write_demo_tests(cfg: WorkflowConfig, *, progress: bool = True) -> list[Path
 def _write_if_changed(path: Path, text: str) -> bool:
     from pipeline.io import write_text_atomic
 
-    if path.exists() and path.read_text(encoding="utf-8") == text:
+    if path.exists() and path.read_bytes() == text.encode("utf-8"):
         return False
     write_text_atomic(path, text)
     return True

@@ -325,3 +325,11 @@ def test_damage_off_and_no_branches_run_on_a_cyclic_path():
         ogden_uniaxial_stress([0.7483], [10.8969], strain_path([0.16, 0.08, 0.16])),
         rtol=1e-10, atol=1e-16,
     )  # fmt: skip
+
+
+@pytest.mark.parametrize("start", STARTS)
+def test_history_stress_equals_simulate_uniaxial(start):
+    params, path = presets.load("85-15"), strain_path([0.16, 0.08, 0.16, -0.02])
+    history = simulate_uniaxial_history(params, path, initial_internal_stress=start)
+    stress = simulate_uniaxial(params, path, initial_internal_stress=start)
+    np.testing.assert_array_equal(history.stress, stress)

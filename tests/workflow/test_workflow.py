@@ -62,7 +62,9 @@ def test_outputs_and_report(workdir):
     assert (cycles["peak_stress_MPa"].diff().dropna() < 0).all()  # cyclic softening
     summary = json.loads((results / "tests" / "m1" / "summary.json").read_text())
     assert summary["ultimate_strain_1"] is not None  # 85-15 has an ultimate stress (Fig. 6.3)
-    assert summary["toe_offset_1"] == pytest.approx(0.012, abs=0.004)  # synthetic toe
+    truth = json.loads((workdir / "resources" / "demo" / "truth.json").read_text())
+    offset = truth["tests"]["m1"]["toe_offset"]  # the synthetic mating toe
+    assert 0.6 * offset < summary["toe_offset_1"] <= 1.05 * offset
     assert summary["provenance"]["inputs"]  # SHA-256 of the raw file
     levels = pd.read_csv(results / "tests" / "strain_levels.csv", comment="#")
     assert levels.loc[0, "formulation"] == "85-15"
@@ -101,7 +103,7 @@ def test_bad_raw_file_fails_cleanly(workdir, tmp_path):
     raw = workdir / "resources" / "demo" / "tests" / "cy.csv"
     broken = tmp_path / "cy-broken.csv"
     lines = raw.read_text().splitlines()
-    broken.write_text("\n".join(lines[: len(lines) // 3]) + "\n")
+    broken.write_text("\n".join(lines[: 2 * len(lines) // 3]) + "\n")
     sheet = workdir / "config" / "tests.tsv"
     (tmp_path / "config").mkdir()
     for name in ("config.yaml", "specimens.tsv", "scans.tsv", "formulations.yaml"):

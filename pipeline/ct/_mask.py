@@ -1,0 +1,111 @@
+"""Specimen mask ("shrink-wrap", thesis Fig. 4.16) and the specimen volume (Ch. 4.5)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+from skimage.filters import threshold_otsu
+
+from pipeline._errors import InputError
+
+_COARSE_TARGET = 512
+
+
+def air_threshold(planes: np.ndarray) -> float:
+    """Gray value separating air (and pores) from the specimen material.
+
+    Parameters
+    ----------
+    planes : (N, Y, X) float32 ndarray
+        Sample slices on the 8-bit scale.
+
+    Returns
+    -------
+    float
+        Otsu's threshold of the 3 × 3 box-filtered sample slices (the box filter removes
+        most of the noise that would otherwise leak air voxels into the material class).
+    """
+    smoothed = ndimage.uniform_filter(planes.astype(np.float32), size=(1, 3, 3))
+    return float(threshold_otsu(smoothed[:, ::2, ::2]))
+
+
+def _coarse_factor(shape_yx: tuple[int, int]) -> int:
+    return max(1, min(shape_yx) // _COARSE_TARGET)
+
+
+def slice_mask(plane: np.ndarray, threshold: float, *, closing_vox: int = 2) -> np.ndarray:
+    """Specimen cross-section of one slice, internal pores included.
+
+    Parameters
+    ----------
+    plane : (Y, X) float ndarray
+        Slice on the 8-bit scale.
+    threshold : float
+        Air/material threshold (:func:`air_threshold`).
+    closing_vox : int
+        Radius of the morphological closing that bridges surface pores and gaps (in
+        coarse pixels).
+
+    Returns
+    -------
+    (Y, X) bool ndarray
+
+    Notes
+    -----
+    Like CT-Analyser's shrink-wrap the boundary follows the specimen outline while
+    pores inside are part of the VOI: material (box-filtered gray > threshold) → the
+    largest connected component → closing → hole filling. Large slices are processed on
+    a block-mean grid of about 512² and only the boundary band is refined at full
+    resolution, which keeps the mask at a few ms per slice.
+    """
+    b = _coarse_factor(plane.shape)
+    ny, nx = plane.shape
+    cy, cx = ny // b, nx // b
+    coarse = plane[: cy * b, : cx * b].reshape(cy, b, cx, b).mean(axis=(1, 3))
+    if b == 1:
+        coarse = ndimage.uniform_filter(coarse, size=3)
+    material = coarse > threshold
+    material = ndimage.binary_opening(material)
+    labels, n = ndimage.label(material)
+    if n == 0:
+        return np.zeros(plane.shape, dtype=bool)
+    sizes = np.bincount(labels.ravel())
+    sizes[0] = 0
+    body = labels == int(np.argmax(sizes))
+    if closing_vox > 0:
+        pad = closing_vox + 1
+        body = np.pad(body, pad)
+        body = ndimage.binary_closing(body, ndimage.generate_binary_structure(2, 1), closing_vox)
+        body = body[pad:-pad, pad:-pad]
+    body = ndimage.binary_fill_holes(body)
+    if b == 1:
+        return body
+    inner = ndimage.binary_erosion(body)
+    outer = ndimage.binary_dilation(body)
+    full = np.zeros(plane.shape, dtype=bool)
+    inner_full = np.repeat(np.repeat(inner, b, axis=0), b, axis=1)
+    outer_full = np.repeat(np.repeat(outer, b, axis=0), b, axis=1)
+    region = (slice(0, cy * b), slice(0, cx * b))
+    smooth = ndimage.uniform_filter(plane[region].astype(np.float32), size=3)
+    full[region] = inner_full | (outer_full & ~inner_full & (smooth > threshold))
+    return full
+
+
+def touches_border(mask: np.ndarray) -> bool:
+    """Whether a slice mask reaches the edge of the field of view."""
+    return bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+
+
+def specimen_volume(v_voi_mm3: float, h_mm: float, h_voi_mm: float) -> float:
+    r"""Specimen volume from the VOI volume (thesis Ch. 4.5).
+
+    Notes
+    -----
+    .. math:: V = V_\mathrm{VOI} \, \frac{h}{h_\mathrm{VOI}}
+
+    with :math:`h` the measured specimen height and :math:`h_\mathrm{VOI}` the analysed
+    height (9.54 mm in the thesis).
+    """
+    if h_voi_mm <= 0 or h_mm <= 0:
+        raise InputError(f"heights: expected positive h and h_VOI, got {h_mm}, {h_voi_mm}")
+    return v_voi_mm3 * h_mm / h_voi_mm

@@ -1,0 +1,212 @@
+"""Preprocessing of reconstructed slices: rings, cupping and 3D Gaussian smoothing (Ch. 4.5).
+
+All functions are pure and work on one slab with a halo, so that the streamed result
+equals what a whole-volume filter would give (the halo is the Gaussian kernel radius).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from pipeline._errors import InputError
+
+_TRUNCATE = 4.0
+
+
+@dataclass(frozen=True)
+class PreprocessSettings:
+    """Preprocessing settings; apply the same to every scan of a specimen (Ch. 4.5).
+
+    Attributes
+    ----------
+    ring_removal : bool
+        Remove ring artifacts about the rotation axis.
+    ring_filter_vox : int
+        Length (voxels, odd) of the radial median filter that separates rings from the
+        angular-mean profile.
+    ring_min_radius_vox : float
+        Rings are not corrected closer than this to the rotation axis (too few pixels).
+    cupping_correction : bool
+        Remove the radial beam-hardening trend inside the specimen.
+    smoothing_sigma_vox : float
+        Standard deviation of the 3D Gaussian smoothing in voxels (0: none).
+    rotation_center_yx : (float, float) or None
+        Rotation axis in the slice (default: the image centre, as NRecon reconstructs).
+    """
+
+    ring_removal: bool = True
+    ring_filter_vox: int = 9
+    ring_min_radius_vox: float = 8.0
+    cupping_correction: bool = True
+    smoothing_sigma_vox: float = 1.0
+    rotation_center_yx: tuple[float, float] | None = None
+
+    def __post_init__(self):
+        if self.ring_filter_vox < 3 or self.ring_filter_vox % 2 == 0:
+            raise InputError(
+                f"ring_filter_vox: expected an odd length >= 3, got {self.ring_filter_vox}"
+            )
+        if self.smoothing_sigma_vox < 0:
+            raise InputError(
+                f"smoothing_sigma_vox: expected >= 0, got {self.smoothing_sigma_vox}"
+            )
+
+    @property
+    def halo(self) -> int:
+        """Slices needed on each side of a slab (the Gaussian kernel radius)."""
+        return int(_TRUNCATE * self.smoothing_sigma_vox + 0.5)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def to_gray8(block: np.ndarray) -> np.ndarray:
+    """Gray values on the 8-bit scale as float32 (16-bit data divided by 256)."""
+    if block.dtype == np.uint8:
+        return block.astype(np.float32)
+    if block.dtype == np.uint16:
+        return block.astype(np.float32) * np.float32(1 / 256)
+    raise InputError(f"gray values: expected uint8 or uint16, got {block.dtype}")
+
+
+def rotation_radius(shape_yx: tuple[int, int], center_yx=None) -> np.ndarray:
+    """Integer distance (voxels) of every pixel from the rotation axis, as int32."""
+    ny, nx = shape_yx
+    cy, cx = ((ny - 1) / 2, (nx - 1) / 2) if center_yx is None else center_yx
+    y = (np.arange(ny, dtype=np.float32) - np.float32(cy))[:, None]
+    x = (np.arange(nx, dtype=np.float32) - np.float32(cx))[None, :]
+    return np.rint(np.sqrt(y * y + x * x)).astype(np.int32)
+
+
+def ring_profile_sums(plane: np.ndarray, rho: np.ndarray) -> np.ndarray:
+    """Sum of gray values per integer radius about the rotation axis of one slice."""
+    return np.bincount(rho.ravel(), weights=plane.ravel(), minlength=int(rho.max()) + 1)
+
+
+def ring_signal(
+    sums: np.ndarray, n_slices: int, rho: np.ndarray, settings: PreprocessSettings
+) -> np.ndarray:
+    r"""Ring artifact signal :math:`s(\rho)` from the angular-mean profile of a slice group.
+
+    Parameters
+    ----------
+    sums : (n_rho,) float ndarray
+        :func:`ring_profile_sums` added over ``n_slices`` slices.
+    rho : (Y, X) int32 ndarray
+        Pixel distance from the rotation axis (:func:`rotation_radius`).
+
+    Notes
+    -----
+    In polar coordinates about the rotation axis a ring is a stripe of constant radius
+    ρ. Averaging over the angle and the slices of a group gives the profile
+    :math:`\bar g(\rho)`; the ring signal is its high-pass part
+    :math:`s(\rho) = \bar g(\rho) - \operatorname{median}_{L}\bar g(\rho)` (a median of
+    length :math:`L` along ρ keeps the specimen edge, a step), and
+    :math:`g \leftarrow g - s(\rho)` is the stripe filter mapped back to the slice. The
+    signal is set to zero within ``ring_min_radius_vox`` of the axis.
+    """
+    counts = np.bincount(rho.ravel(), minlength=sums.size).astype(np.float64) * n_slices
+    with np.errstate(invalid="ignore", divide="ignore"):
+        profile = np.where(counts > 0, sums / counts, 0.0)
+    trend = ndimage.median_filter(profile, size=settings.ring_filter_vox, mode="nearest")
+    signal = (profile - trend).astype(np.float32)
+    signal[: int(np.ceil(settings.ring_min_radius_vox))] = 0.0
+    return signal
+
+
+def cupping_offset(
+    shape_yx: tuple[int, int], center_yx: tuple[float, float], radius_vox: float, coefficient
+) -> np.ndarray:
+    r"""Additive cupping correction of one slice: :math:`-b\,(r^2/R^2 - 1/2)`.
+
+    Notes
+    -----
+    Beam hardening makes the gray value of a homogeneous cylinder grow towards the rim;
+    the trend of the dominant (sucrose) peak over radial bands is fitted as
+    :math:`g_\mathrm{peak}(r) = a + b\,r^2/R^2` (:func:`fit_cupping`). Subtracting
+    :math:`b (r^2/R^2 - 1/2)` flattens it while keeping the area mean (the mean of
+    :math:`r^2/R^2` over the disc is 1/2). Fitting the position of the peak rather than
+    the mean gray value makes the correction independent of the phase fractions, so a
+    real radial gradient of sucrose content is not mistaken for cupping.
+    """
+    ny, nx = shape_yx
+    y = (np.arange(ny, dtype=np.float32) - np.float32(center_yx[0]))[:, None]
+    x = (np.arange(nx, dtype=np.float32) - np.float32(center_yx[1]))[None, :]
+    r2 = (y * y + x * x) / np.float32(radius_vox * radius_vox)
+    return (-np.float32(coefficient) * (np.minimum(r2, 1.0) - np.float32(0.5))).astype(np.float32)
+
+
+def fit_cupping(
+    planes: np.ndarray,
+    masks: np.ndarray,
+    centers_yx: np.ndarray,
+    radius_vox: float,
+    *,
+    n_bands: int = 12,
+) -> float:
+    r"""Cupping coefficient :math:`b` from the dominant peak position per radial band.
+
+    Parameters
+    ----------
+    planes : (N, Y, X) float32 ndarray
+        Sample slices (ring-corrected, unsmoothed, 8-bit scale).
+    masks : (N, Y, X) bool ndarray
+        Specimen masks of those slices.
+    centers_yx : (N, 2) float ndarray
+        Specimen axis in each slice.
+    radius_vox : float
+        Specimen radius.
+
+    Returns
+    -------
+    float
+        :math:`b` of :math:`g_\mathrm{peak}(r) = a + b r^2/R^2` (weighted least squares
+        over bands; each band's peak is refined by a parabola through the smoothed
+        histogram maximum).
+    """
+    hist = np.zeros((n_bands, 256))
+    for plane, mask, (cy, cx) in zip(planes, masks, centers_yx):
+        ny, nx = plane.shape
+        y = np.arange(ny)[:, None] - cy
+        x = np.arange(nx)[None, :] - cx
+        u = (y * y + x * x) / radius_vox**2
+        band = np.minimum((u * n_bands).astype(int), n_bands - 1)
+        gray = np.clip(np.rint(plane), 0, 255).astype(int)
+        keep = mask & (u < 1.0)
+        np.add.at(hist, (band[keep], gray[keep]), 1.0)
+    u_mid, peaks, weights = [], [], []
+    for b in range(n_bands):
+        if hist[b].sum() < 100:
+            continue
+        h = ndimage.gaussian_filter1d(hist[b], 3.0)
+        k = int(np.argmax(h[1:255])) + 1
+        denom = h[k - 1] - 2 * h[k] + h[k + 1]
+        shift = 0.5 * (h[k - 1] - h[k + 1]) / denom if denom != 0 else 0.0
+        u_mid.append((b + 0.5) / n_bands)
+        peaks.append(k + shift)
+        weights.append(np.sqrt(hist[b].sum()))
+    if len(peaks) < 3:
+        return 0.0
+    w = np.asarray(weights)
+    design = np.column_stack([np.ones(len(u_mid)), u_mid]) * w[:, None]
+    coef, *_ = np.linalg.lstsq(design, np.asarray(peaks) * w, rcond=None)
+    return float(coef[1])
+
+
+def gaussian_smooth(block: np.ndarray, sigma_vox: float) -> np.ndarray:
+    r"""3D Gaussian smoothing of a slab with halo (Shapiro & Stockman, 2001).
+
+    Notes
+    -----
+    .. math:: \tilde g = G_\sigma * g, \quad G_\sigma(\mathbf x) \propto
+              e^{-|\mathbf x|^2 / 2\sigma^2}
+
+    truncated at 4σ with ``mode="nearest"`` at the stack ends; with a halo of
+    :attr:`PreprocessSettings.halo` slices the slab result equals whole-volume filtering.
+    """
+    if sigma_vox <= 0:
+        return block
+    return ndimage.gaussian_filter(block, sigma_vox, mode="nearest", truncate=_TRUNCATE)
