@@ -292,7 +292,7 @@ def _first_peak(hardness: NDArray) -> int:
 def fit_peak(
     curves: Sequence[ContactCurve], base: MaterialConstants = THESIS_CONSTANTS
 ) -> MaterialConstants:
-    r"""Refit the peak functions :math:`\bar H_\mathrm{max}(\lambda)`, :math:`\gamma|_{\bar H_\mathrm{max}}`.
+    r"""Refit the maximum hardness and its displacement against λ (Eqs 3.24-3.25).
 
     Parameters
     ----------

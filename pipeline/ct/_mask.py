@@ -22,11 +22,17 @@ def air_threshold(planes: np.ndarray) -> float:
     Returns
     -------
     float
-        Otsu's threshold of the 3 × 3 box-filtered sample slices (the box filter removes
-        most of the noise that would otherwise leak air voxels into the material class).
+        Midway between the air peak and Otsu's threshold of the 3 × 3 box-filtered sample
+        slices. Otsu alone separates air *and pores* from the dense phases and would cut
+        the binder off the surface; halfway down to the air peak keeps the binder while
+        the box filter keeps noise out.
     """
-    smoothed = ndimage.uniform_filter(planes.astype(np.float32), size=(1, 3, 3))
-    return float(threshold_otsu(smoothed[:, ::2, ::2]))
+    smoothed = ndimage.uniform_filter(planes.astype(np.float32), size=(1, 3, 3))[:, ::2, ::2]
+    otsu = float(threshold_otsu(smoothed))
+    below = smoothed[smoothed < otsu]
+    hist, edges = np.histogram(below, bins=64)
+    air_peak = 0.5 * (edges[np.argmax(hist)] + edges[np.argmax(hist) + 1])
+    return 0.5 * (air_peak + otsu)
 
 
 def _coarse_factor(shape_yx: tuple[int, int]) -> int:

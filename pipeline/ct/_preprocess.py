@@ -14,6 +14,8 @@ from scipy import ndimage
 from pipeline._errors import InputError
 
 _TRUNCATE = 4.0
+# The outer rim (r > 0.92 R) is darkened by the partial volume with air: left out of the fit.
+_CUPPING_U_MAX = 0.85
 
 
 @dataclass(frozen=True)
@@ -165,7 +167,8 @@ def fit_cupping(
     float
         :math:`b` of :math:`g_\mathrm{peak}(r) = a + b r^2/R^2` (weighted least squares
         over bands; each band's peak is refined by a parabola through the smoothed
-        histogram maximum).
+        histogram maximum); bands beyond :math:`r^2/R^2 = 0.85` are left out because
+        the partial volume with the surrounding air darkens the rim.
     """
     hist = np.zeros((n_bands, 256))
     for plane, mask, (cy, cx) in zip(planes, masks, centers_yx):
@@ -173,9 +176,9 @@ def fit_cupping(
         y = np.arange(ny)[:, None] - cy
         x = np.arange(nx)[None, :] - cx
         u = (y * y + x * x) / radius_vox**2
-        band = np.minimum((u * n_bands).astype(int), n_bands - 1)
+        band = np.minimum((u / _CUPPING_U_MAX * n_bands).astype(int), n_bands - 1)
         gray = np.clip(np.rint(plane), 0, 255).astype(int)
-        keep = mask & (u < 1.0)
+        keep = mask & (u < _CUPPING_U_MAX)
         np.add.at(hist, (band[keep], gray[keep]), 1.0)
     u_mid, peaks, weights = [], [], []
     for b in range(n_bands):
@@ -185,7 +188,7 @@ def fit_cupping(
         k = int(np.argmax(h[1:255])) + 1
         denom = h[k - 1] - 2 * h[k] + h[k + 1]
         shift = 0.5 * (h[k - 1] - h[k + 1]) / denom if denom != 0 else 0.0
-        u_mid.append((b + 0.5) / n_bands)
+        u_mid.append((b + 0.5) / n_bands * _CUPPING_U_MAX)
         peaks.append(k + shift)
         weights.append(np.sqrt(hist[b].sum()))
     if len(peaks) < 3:

@@ -266,9 +266,8 @@ def _quantise(smoothed: np.ndarray, unsmoothed: np.ndarray):
 
 
 @numba.njit(cache=True, parallel=True)
-def _joint_histogram(primary, score, mask, n_primary, n_score):
+def _joint_histogram(primary, score, mask, n_primary, n_score, n_threads):
     nz = primary.shape[0]
-    n_threads = numba.get_num_threads()
     local = np.zeros((n_threads, n_primary, n_score), dtype=np.int64)
     for t in numba.prange(n_threads):
         for z in range(t, nz, n_threads):
@@ -293,7 +292,9 @@ def scan_histogram(stack, survey: ScanSurvey, settings: PreprocessSettings, *, s
         z1 = min(z0 + slab, stack.shape[0])
         smoothed, unsmoothed, masks = pre.slab(z0, z1)
         primary, score = _quantise(smoothed, unsmoothed)
-        hist += _joint_histogram(primary, score, masks, _N_PRIMARY, _N_SCORE)
+        hist += _joint_histogram(
+            primary, score, masks, _N_PRIMARY, _N_SCORE, numba.get_num_threads()
+        )
     return hist
 
 
@@ -341,7 +342,7 @@ class ScanThresholds:
                         "threshold_fraction": share,
                         "lower_threshold": row["lower_threshold"] / PRIMARY_LEVELS_PER_GRAY,
                         "upper_threshold": row["upper_threshold"] / PRIMARY_LEVELS_PER_GRAY,
-                        "range_8bit": f"{row['range_8bit_first']}-{row['range_8bit_last']}",
+                        "range_8bit": f"{int(row['range_8bit_first'])}-{int(row['range_8bit_last'])}",
                     }
                 )
             elif self.aluminium is not None:
@@ -354,7 +355,7 @@ class ScanThresholds:
                         "threshold_fraction": al["achieved_fraction"],
                         "lower_threshold": al["lower_threshold"],
                         "upper_threshold": np.inf,
-                        "range_8bit": f"{al['range_8bit_first']}-{al['range_8bit_last']}",
+                        "range_8bit": f"{int(al['range_8bit_first'])}-{int(al['range_8bit_last'])}",
                     }
                 )
         return pd.DataFrame(rows)
