@@ -1,1 +1,65 @@
 """Micro-CT processing: preprocessing, mask, thresholds, segmentation, tessellation."""
+
+from pipeline.ct._compare import compare_scans, radial_profiles, save_profiles_png
+from pipeline.ct._mask import air_threshold, slice_mask, specimen_volume
+from pipeline.ct._pictures import PHASE_COLOURS, colour_labels, save_histogram_png, save_slices_png
+from pipeline.ct._preprocess import PreprocessSettings, gaussian_smooth
+from pipeline.ct._segment import (
+    ScanSurvey,
+    ScanThresholds,
+    Segmentation,
+    phase_scores,
+    phase_targets,
+    scan_histogram,
+    scan_thresholds,
+    segment_scan,
+    survey_scan,
+)
+from pipeline.ct._tessellation import (
+    PHASES,
+    SpecimenAxis,
+    TessellationAccumulator,
+    fit_axis,
+    radial_tessellation,
+    slice_centroids,
+)
+from pipeline.ct._thresholds import (
+    FractionThresholds,
+    GrayHistogram,
+    fraction_thresholds,
+    tie_hash,
+)
+
+__all__ = [
+    "PHASES",
+    "PHASE_COLOURS",
+    "FractionThresholds",
+    "GrayHistogram",
+    "PreprocessSettings",
+    "ScanSurvey",
+    "ScanThresholds",
+    "Segmentation",
+    "SpecimenAxis",
+    "TessellationAccumulator",
+    "air_threshold",
+    "colour_labels",
+    "compare_scans",
+    "fit_axis",
+    "fraction_thresholds",
+    "gaussian_smooth",
+    "phase_scores",
+    "phase_targets",
+    "radial_profiles",
+    "radial_tessellation",
+    "save_histogram_png",
+    "save_profiles_png",
+    "save_slices_png",
+    "scan_histogram",
+    "scan_thresholds",
+    "segment_scan",
+    "slice_centroids",
+    "slice_mask",
+    "specimen_volume",
+    "survey_scan",
+    "tie_hash",
+]

@@ -19,7 +19,12 @@ rule reduce_cyclic_test:
     output:
         curve=f"{RESULTS}/tests/{{test}}/curve.nc",
         summary=f"{RESULTS}/tests/{{test}}/summary.json",
-        cycles=f"{RESULTS}/tests/{{test}}/cycles.csv",
+        cycles=report(
+            f"{RESULTS}/tests/{{test}}/cycles.csv",
+            caption="captions/cycles.rst",
+            category="Mechanical tests",
+            labels={"test": "{test}", "table": "per-cycle metrics"},
+        ),
     log:
         f"{RESULTS}/logs/tests/{{test}}.log",
     wildcard_constraints:
@@ -55,9 +60,24 @@ rule summarize_tests:
         cycles=expand(f"{RESULTS}/tests/{{test}}/cycles.csv", test=CYCLIC_TESTS),
         sheets=CONFIG_FILES,
     output:
-        tests=f"{RESULTS}/tests/summary.csv",
-        levels=f"{RESULTS}/tests/strain_levels.csv",
-        ageing=f"{RESULTS}/tests/ageing.csv",
+        tests=report(
+            f"{RESULTS}/tests/summary.csv",
+            caption="captions/summary.rst",
+            category="Mechanical tests",
+            labels={"test": "all", "table": "test summary"},
+        ),
+        levels=report(
+            f"{RESULTS}/tests/strain_levels.csv",
+            caption="captions/strain_levels.rst",
+            category="Mechanical tests",
+            labels={"test": "all", "table": "cyclic strain levels (Ch. 4.3)"},
+        ),
+        ageing=report(
+            f"{RESULTS}/tests/ageing.csv",
+            caption="captions/ageing.rst",
+            category="Mechanical tests",
+            labels={"test": "all", "table": "virgin vs aged (Ch. 4.4.2)"},
+        ),
     log:
         f"{RESULTS}/logs/tests/summary.log",
     params:

@@ -130,3 +130,16 @@ def test_bad_raw_file_fails_cleanly(workdir, tmp_path):
     assert len(done.stderr.strip().splitlines()) == 1
     assert str(broken) in done.stderr and "n_cycles = 3" in done.stderr
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_snakemake_report(workdir):
+    """Outputs are marked with report(...): Snakemake's own report builds (zip form)."""
+    run = _snakemake(workdir, "--report", "report.zip")
+    assert run.returncode == 0, run.stderr[-2000:]
+    import zipfile
+
+    with zipfile.ZipFile(workdir / "report.zip") as archive:
+        names = archive.namelist()
+    assert any(n.endswith("cycles.csv") for n in names)
+    assert sum(n.endswith("/cycles.csv") for n in names) == 2  # cy and cy-aged
+    assert any(n.endswith("/index.html") and "/raw/" in n for n in names)  # comparison report
