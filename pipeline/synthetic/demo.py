@@ -15,7 +15,6 @@ import io
 from pathlib import Path
 
 import numpy as np
-
 from tqdm import tqdm
 
 import mechanics

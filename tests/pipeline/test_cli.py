@@ -11,9 +11,8 @@ from pipeline.cli import main
 
 REPO = Path(__file__).resolve().parents[2]
 HEADER = "test_id\tspecimen_id\tstate\tkind\tpath\tformat\tstrain_max\tstrain_min\tn_cycles\n"
-GOOD = (
-    '"Time","Crosshead","Force"\n"sec","mm","kN"\n'
-    + "".join(f'"{0.1 * i:.1f}","{-0.002 * i:.4f}","{-0.0005 * i:.5f}"\n' for i in range(60))
+GOOD = '"Time","Crosshead","Force"\n"sec","mm","kN"\n' + "".join(
+    f'"{0.1 * i:.1f}","{-0.002 * i:.4f}","{-0.0005 * i:.5f}"\n' for i in range(60)
 )
 
 

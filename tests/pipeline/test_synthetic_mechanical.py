@@ -97,9 +97,7 @@ def test_mts_round_trip_recovers_the_truth(tmp_path):
 def test_toe_of_every_preset_is_found_near_the_truth(preset):
     """The mating offset is recovered for monotonic tests to 30 %, including 85-30 whose
     response keeps steepening (the search stays in the initial region)."""
-    data = synthetic_test(
-        mechanics.presets.load(preset), [0.30], height_mm=26.0, diameter_mm=25.5
-    )
+    data = synthetic_test(mechanics.presets.load(preset), [0.30], height_mm=26.0, diameter_mm=25.5)
     offset = cyclic.detect_toe(data["strain_1"], data["stress_MPa"])
     # the tangent construction sits below eps_o on a concave first loading (Ch. 4.1)
     assert 0.006 < offset <= 0.0125
