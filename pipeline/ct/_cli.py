@@ -225,7 +225,7 @@ def ct_segment(args: argparse.Namespace) -> int:
     record = provenance(inputs, config)
     with atomic_path(args.labels) as tmp:
         seg = segment_scan(stack, survey, settings, thresholds, labels_path=tmp,
-                           description=provenance_json(record))
+                           description="compax labels; provenance: " + provenance_json(record))
 
     table = thresholds.table()
     table["achieved_fraction"] = [seg.achieved[p] for p in table["phase"]]

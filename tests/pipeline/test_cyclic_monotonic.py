@@ -172,16 +172,17 @@ def test_no_toe_gives_zero():
     st.floats(1e-2, 1e2),
 )
 def test_detect_toe_shift_and_scale(offset, modulus, shift, scale):
+    # the whole first loading is searched: this toe curve turns linear only at 6 %
     strain = np.arange(0, 1001) * STEP
     stress = toe_curve(strain, offset, modulus, eps_linear=0.06, softening=5.0 * modulus)
-    found = detect_toe(strain, stress)
+    found = detect_toe(strain, stress, max_strain=None)
     assert found == pytest.approx(offset, rel=1e-3)
     # an extra gap of `shift` samples before contact moves the offset by as much
     gap = np.r_[np.arange(shift) * STEP, shift * STEP + strain]
-    shifted = detect_toe(gap, np.r_[np.zeros(shift), stress])
+    shifted = detect_toe(gap, np.r_[np.zeros(shift), stress], max_strain=None)
     assert shifted == pytest.approx(offset + shift * STEP, rel=1e-3)
     # the toe is a strain: scaling the stress does not move it
-    assert detect_toe(strain, scale * stress) == pytest.approx(found, rel=1e-9)
+    assert detect_toe(strain, scale * stress, max_strain=None) == pytest.approx(found, rel=1e-9)
 
 
 def test_compensate_toe():
