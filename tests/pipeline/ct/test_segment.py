@@ -1,0 +1,156 @@
+"""Streamed segmentation of phantoms: exact fractions, Al recall, masks, preprocessing."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from pipeline import InputError
+from pipeline.ct import (
+    PreprocessSettings,
+    phase_scores,
+    scan_histogram,
+    scan_thresholds,
+    segment_scan,
+    survey_scan,
+)
+from pipeline.ct._preprocess import gaussian_smooth
+from pipeline.io.ct_stack import open_stack
+from pipeline.synthetic.phantom import phantom_image, phantom_labels, true_fractions
+
+from .conftest import SMALL
+
+
+@pytest.fixture(scope="module")
+def segmented(small_scan, small_labels):
+    stack = open_stack(small_scan["slices"])
+    settings = PreprocessSettings()
+    survey = survey_scan(stack, settings)
+    hist = scan_histogram(stack, survey, settings)
+    truth = true_fractions(small_labels)
+    out = {}
+    for method in ("smoothed", "unsmoothed-al"):
+        thresholds = scan_thresholds(hist, truth, method=method)
+        labels = np.zeros(stack.shape, np.uint8)
+        seg = segment_scan(stack, survey, settings, thresholds, labels_out=labels)
+        out[method] = (thresholds, seg, labels)
+    return survey, truth, out
+
+
+@pytest.mark.parametrize("method", ["smoothed", "unsmoothed-al"])
+def test_fractions_matched_to_1e4(segmented, method):
+    _, truth, out = segmented
+    _, seg, labels = out[method]
+    counts = np.bincount(labels.ravel(), minlength=5)[1:]
+    achieved = counts / counts.sum()
+    assert np.max(np.abs(achieved - [truth[p] for p in truth])) <= 1e-4
+    assert seg.achieved == pytest.approx(dict(zip(truth, achieved, strict=True)))
+
+
+def test_aluminium_recall_twice_the_smoothed_threshold(segmented, small_labels):
+    _, _, out = segmented
+    scores = {m: phase_scores(out[m][2], small_labels).set_index("phase") for m in out}
+    base, better = scores["smoothed"], scores["unsmoothed-al"]
+    print("\n", base, "\n", better)
+    assert better.loc["aluminium", "recall"] >= 2 * base.loc["aluminium", "recall"]
+    assert better.loc["aluminium", "precision"] >= 2 * base.loc["aluminium", "precision"]
+    # The other phases are not made worse by taking aluminium out first.
+    for phase in ("pore", "binder", "sucrose"):
+        assert better.loc[phase, "recall"] >= base.loc[phase, "recall"] - 0.02
+    assert better.loc["sucrose", "recall"] > 0.7
+
+
+def test_survey_finds_volume_axis_and_cupping(segmented, small_labels):
+    survey, _, _ = segmented
+    true_volume = (small_labels > 0).sum() * 1e-6
+    assert survey.v_voi_mm3 == pytest.approx(true_volume, rel=0.04)
+    center = ((SMALL.shape[1] - 1) / 2, (SMALL.shape[2] - 1) / 2)
+    assert np.allclose(survey.axis.center_yx, center, atol=0.5)
+    assert survey.cupping_coefficient == pytest.approx(SMALL.cupping, abs=3.0)
+
+
+def test_pictures_and_tables(segmented):
+    _, truth, out = segmented
+    thresholds, seg, labels = out["unsmoothed-al"]
+    column = int(round((SMALL.shape[2] - 1) / 2))
+    assert np.array_equal(seg.axial_labels, labels[:, :, column])
+    assert sorted(seg.transverse) == [5, 16, 26]
+    table = thresholds.table()
+    assert list(table["phase"]) == list(truth)
+    assert table["target_fraction"].tolist() == pytest.approx(list(truth.values()))
+
+
+def test_slab_smoothing_equals_whole_volume(small_labels):
+    volume = phantom_image(small_labels, SMALL, 2).astype(np.float32)
+    settings = PreprocessSettings(smoothing_sigma_vox=1.2)
+    whole = ndimage.gaussian_filter(volume, 1.2, mode="nearest", truncate=4.0)
+    h = settings.halo
+    for z0 in (0, 9, 24):
+        z1 = min(z0 + 8, volume.shape[0])
+        lo = max(z0 - h, 0)
+        block = gaussian_smooth(volume[lo : min(z1 + h, volume.shape[0])], 1.2)
+        assert np.allclose(block[z0 - lo : z1 - lo], whole[z0:z1], atol=1e-4)
+
+
+def test_ring_removal_reduces_rings(tmp_path, small_labels):
+    from pipeline.synthetic.phantom import write_phantom
+
+    spec = replace(SMALL, ring_amplitude=15.0, noise_sigma=2.0, n_rings=6, cupping=0.0)
+    paths = write_phantom(tmp_path / "r", spec, name="r", labels=small_labels)
+    stack = open_stack(paths["slices"])
+    clean = phantom_image(small_labels, replace(spec, ring_amplitude=0.0), 0).astype(float)
+    for removal, limit in ((False, None), (True, None)):
+        settings = PreprocessSettings(ring_removal=removal, smoothing_sigma_vox=0.0,
+                                      cupping_correction=False)
+        survey = survey_scan(stack, settings)
+        from pipeline.ct._segment import _Preprocessor
+
+        _, unsmoothed, _ = _Preprocessor(stack, survey, settings).slab(0, stack.shape[0])
+        error = np.sqrt(np.mean((unsmoothed - clean) ** 2))
+        if not removal:
+            raw_error = error
+    assert error < 0.6 * raw_error
+
+
+def test_empty_mask_raises(tmp_path):
+    import tifffile
+
+    tifffile.imwrite(tmp_path / "air.tif", np.full((8, 64, 64), 5, np.uint8))
+    stack = open_stack(tmp_path / "air.tif", voxel_size_um=10)
+    noise = np.random.default_rng(0).integers(0, 3, size=(8, 64, 64)).astype(np.uint8)
+    tifffile.imwrite(tmp_path / "air.tif", noise)
+    stack = open_stack(tmp_path / "air.tif", voxel_size_um=10)
+    with pytest.raises(InputError, match="mask|field of view"):
+        survey_scan(stack, PreprocessSettings())
+
+
+def test_specimen_beyond_field_of_view_raises(tmp_path):
+    import tifffile
+
+    spec = replace(SMALL, shape=(8, 112, 112), offset_yx=(0.0, 30.0))
+    image = phantom_image(phantom_labels(spec), spec, 0)
+    tifffile.imwrite(tmp_path / "off.tif", image)
+    stack = open_stack(tmp_path / "off.tif", voxel_size_um=10)
+    with pytest.raises(InputError, match="field of view"):
+        survey_scan(stack, PreprocessSettings())
+
+
+def test_sixteen_bit_input_gives_same_labels(tmp_path, small_scan, small_labels):
+    import tifffile
+
+    stack8 = open_stack(small_scan["slices"])
+    tifffile.imwrite(tmp_path / "v16.tif", stack8[0 : stack8.shape[0]].astype(np.uint16) * 256)
+    stack16 = open_stack(tmp_path / "v16.tif", voxel_size_um=10)
+    truth = true_fractions(small_labels)
+    labels = []
+    for stack in (stack8, stack16):
+        settings = PreprocessSettings()
+        survey = survey_scan(stack, settings)
+        th = scan_thresholds(scan_histogram(stack, survey, settings), truth)
+        out = np.zeros(stack.shape, np.uint8)
+        segment_scan(stack, survey, settings, th, labels_out=out)
+        labels.append(out)
+    assert np.array_equal(labels[0], labels[1])
