@@ -6,21 +6,30 @@ uniaxial, incompressible, unconfined loading (Ch. 5.3–5.4.1). Published parame
 are in :mod:`mechanics.presets`.
 """
 
-from mechanics import presets
+from mechanics import calibration, presets, sensitivity
 from mechanics._functions import damage_variable, deformation_measure, scale_function
 from mechanics._parameters import EndochronicParameters
 from mechanics._paths import cyclic_path, strain_path
 from mechanics._uniaxial import UniaxialHistory, simulate_uniaxial, simulate_uniaxial_history
+from mechanics.calibration import CalibrationResult, CalibrationTest, calibrate
+from mechanics.sensitivity import one_at_a_time, sobol_indices
 
 __all__ = [
+    "CalibrationResult",
+    "CalibrationTest",
     "EndochronicParameters",
     "UniaxialHistory",
+    "calibrate",
+    "calibration",
     "cyclic_path",
     "damage_variable",
     "deformation_measure",
+    "one_at_a_time",
     "presets",
     "scale_function",
+    "sensitivity",
     "simulate_uniaxial",
     "simulate_uniaxial_history",
+    "sobol_indices",
     "strain_path",
 ]

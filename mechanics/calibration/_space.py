@@ -165,7 +165,6 @@ class ParameterSpace:
                 f"branch_alpha_signs: expected {self.N} rows of {P} values of +1 or -1, "
                 f"got {branch_signs}"
             )
-        low, high = self.bounds.strain_offset
         if not self.fit_offset and not (0.0 <= self.strain_offset < 1.0):
             raise ValueError(
                 f"strain_offset: expected 0 <= strain_offset < 1, got {self.strain_offset}"
@@ -204,9 +203,7 @@ class ParameterSpace:
     def model_names(self) -> list[str]:
         """Names of the fitted model parameters (thesis symbols), in ``to_vector`` order,
         plus ``strain_offset`` when fitted; inert parameters are left out."""
-        names = [f"mu_{k + 1}" for k in range(self.M)] + [
-            f"alpha_{k + 1}" for k in range(self.M)
-        ]
+        names = [f"mu_{k + 1}" for k in range(self.M)] + [f"alpha_{k + 1}" for k in range(self.M)]
         names += [f"mu_{lab}" for *_, lab in self.branch_labels]
         names += [f"alpha_{lab}" for *_, lab in self.branch_labels]
         names += [f"gamma_{j + 1}" for j in range(self.N)]
@@ -304,7 +301,7 @@ class ParameterSpace:
         params, offset = self.unpack(x)
         values = dict(zip(_vector_names(params), params.to_vector(), strict=True))
         values["strain_offset"] = offset
-        return np.array([values[_vector_key(name)] for name in self.model_names])
+        return np.array([values[name] for name in self.model_names])
 
     def pack(self, params: EndochronicParameters, strain_offset: float = 0.0) -> np.ndarray:
         """Free vector of given model parameters (inverse of :meth:`unpack`).
@@ -340,9 +337,7 @@ class ParameterSpace:
             previous = t_j
         pieces = [np.log10(G), np.abs(alpha), np.log10(Gb), np.abs(alpha_b), u]
         if self.N:
-            pieces.append(
-                np.log10([params.s, params.c / params.s, params.beta_c, params.beta_s])
-            )
+            pieces.append(np.log10([params.s, params.c / params.s, params.beta_c, params.beta_s]))
         if self.damage:
             pieces.append(np.log10([params.m, params.p]))
         if self.fit_offset:
@@ -364,7 +359,7 @@ class ParameterSpace:
             sign = "" if self.branch_alpha_signs[j][i] > 0 else "-"
             params.add(f"alpha_{lab}", expr=f"{sign}a{lab}")
             params.add(f"mu_{lab}", expr=f"2*10**lg_G{lab}/alpha_{lab}")
-        g_low, g_high = np.log10(self.bounds.gamma)
+        g_low, g_high = (float(v) for v in np.log10(self.bounds.gamma))
         previous = "0"
         for j in range(self.N):
             params.add(f"t{j + 1}", expr=f"{previous} + (1 - {previous})*u{j + 1}")
@@ -405,7 +400,9 @@ class ParameterSpace:
             fit_offset=bool(data["fit_offset"]),
             strain_offset=float(data["strain_offset"]),
             alpha_signs=tuple(int(v) for v in data["alpha_signs"]),
-            branch_alpha_signs=tuple(tuple(int(v) for v in row) for row in data["branch_alpha_signs"]),
+            branch_alpha_signs=tuple(
+                tuple(int(v) for v in row) for row in data["branch_alpha_signs"]
+            ),
             bounds=CalibrationBounds.from_dict(data["bounds"]),
         )
 
@@ -427,7 +424,3 @@ def _vector_names(params: EndochronicParameters) -> list[str]:
         "m",
         "p",
     ]
-
-
-def _vector_key(name: str) -> str:
-    return name

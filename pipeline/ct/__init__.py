@@ -1,7 +1,7 @@
 """Micro-CT processing: preprocessing, mask, thresholds, segmentation, tessellation."""
 
 from pipeline.ct._compare import compare_scans, radial_profiles, save_profiles_png
-from pipeline.ct._mask import air_threshold, slice_mask, specimen_volume
+from pipeline.ct._mask import air_threshold, slice_mask
 from pipeline.ct._pictures import PHASE_COLOURS, colour_labels, save_histogram_png, save_slices_png
 from pipeline.ct._preprocess import PreprocessSettings, gaussian_smooth
 from pipeline.ct._segment import (
@@ -59,7 +59,6 @@ __all__ = [
     "segment_scan",
     "slice_centroids",
     "slice_mask",
-    "specimen_volume",
     "survey_scan",
     "tie_hash",
 ]

@@ -38,14 +38,23 @@ def _register_phantom(subparsers) -> None:
     p.add_argument("--shape", type=int, nargs=3, default=(48, 128, 128), metavar=("Z", "Y", "X"))
     p.add_argument("--voxel-size-um", type=float, default=10.0)
     p.add_argument("--diameter-mm", type=float, default=1.1)
-    p.add_argument("--fractions", type=float, nargs=4, metavar=("PORE", "BINDER", "SUC", "AL"),
-                   help="target volume fractions (default: from --formulation)")
+    p.add_argument(
+        "--fractions",
+        type=float,
+        nargs=4,
+        metavar=("PORE", "BINDER", "SUC", "AL"),
+        help="target volume fractions (default: from --formulation)",
+    )
     p.add_argument("--formulations", help="formulations.yaml (with --formulation)")
     p.add_argument("--formulation", help="formulation name, e.g. 85-15")
     p.add_argument("--porosity", type=float, default=0.09, help="porosity with --formulation")
     p.add_argument("--sucrose-size-um", type=float, nargs=2, default=(106.0, 355.0))
-    p.add_argument("--core-enrichment", type=float, default=0.0,
-                   help="sucrose fraction excess at the axis (absolute)")
+    p.add_argument(
+        "--core-enrichment",
+        type=float,
+        default=0.0,
+        help="sucrose fraction excess at the axis (absolute)",
+    )
     p.add_argument("--noise-sigma", type=float, default=10.0)
     p.add_argument("--seed", type=int, default=0, help="structure seed")
     p.add_argument("--noise-seed", type=int, default=0, help="scan noise seed")
@@ -75,15 +84,20 @@ def ct_phantom(args: argparse.Namespace) -> int:
     from pipeline.synthetic.phantom import PhantomSpec, write_phantom
 
     if args.fractions is not None:
-        fractions = dict(zip(("pore", "binder", "sucrose", "aluminium"), args.fractions,
-                             strict=True))
+        fractions = dict(
+            zip(("pore", "binder", "sucrose", "aluminium"), args.fractions, strict=True)
+        )
     elif args.formulations and args.formulation:
         w, rho = _formulation_entry(args.formulations, args.formulation)
         volumes = {k: w[k] / rho[k] for k in w if w[k] > 0}
         total = sum(volumes.values())
         fractions = {"pore": args.porosity}
-        fractions.update({k: (1 - args.porosity) * volumes.get(k, 0.0) / total
-                          for k in ("binder", "sucrose", "aluminium")})
+        fractions.update(
+            {
+                k: (1 - args.porosity) * volumes.get(k, 0.0) / total
+                for k in ("binder", "sucrose", "aluminium")
+            }
+        )
     else:
         raise InputError("ct-phantom: expected --fractions or --formulations with --formulation")
     spec = PhantomSpec(
@@ -104,8 +118,7 @@ def ct_phantom(args: argparse.Namespace) -> int:
         w, rho = _formulation_entry(args.formulations, args.formulation)
         labels_volume_cm3 = _true_volume_cm3(paths["labels"], args.voxel_size_um)
         truth["weight_g"] = labels_volume_cm3 * sum(
-            truth["fractions"][k] * rho[k] for k in ("binder", "sucrose", "aluminium")
-            if k in rho
+            truth["fractions"][k] * rho[k] for k in ("binder", "sucrose", "aluminium") if k in rho
         )
         truth["height_mm"] = args.shape[0] * args.voxel_size_um * 1e-3
         write_json_atomic(paths["truth"], truth)
@@ -142,8 +155,11 @@ def _register_segment(subparsers) -> None:
     p.add_argument("--smoothing-sigma-vox", type=float, default=1.0)
     p.add_argument("--no-ring-removal", action="store_true")
     p.add_argument("--no-cupping-correction", action="store_true")
-    p.add_argument("--cupping-coefficient", type=float,
-                   help="use this cupping coefficient (e.g. the first scan's) instead of fitting")
+    p.add_argument(
+        "--cupping-coefficient",
+        type=float,
+        help="use this cupping coefficient (e.g. the first scan's) instead of fitting",
+    )
     p.add_argument("--labels", required=True, help="output label stack (.tif)")
     p.add_argument("--thresholds", required=True, help="output Table 4.7-like CSV")
     p.add_argument("--summary", required=True, help="output JSON summary")
@@ -178,8 +194,13 @@ def _targets(args, v_voi_mm3: float, h_voi_mm: float) -> tuple[dict, dict]:
         fractions = volume_fractions(args.weight_g, volume_cm3, w, rho)
     except ValueError as error:
         raise InputError(f"mass balance: {error}") from None
-    record = {"source": "mass_balance", "volume_cm3": volume_cm3, "weight_g": args.weight_g,
-              "height_mm": args.height_mm, "formulation": args.formulation}
+    record = {
+        "source": "mass_balance",
+        "volume_cm3": volume_cm3,
+        "weight_g": args.weight_g,
+        "height_mm": args.height_mm,
+        "formulation": args.formulation,
+    }
     return fractions, record
 
 
@@ -197,8 +218,12 @@ def ct_segment(args: argparse.Namespace) -> int:
     from pipeline.io._provenance import provenance_json
     from pipeline.io.ct_stack import open_stack
 
-    stack = open_stack(args.stack, voxel_size_um=args.voxel_size_um, drop_top=args.drop_top,
-                       drop_bottom=args.drop_bottom)
+    stack = open_stack(
+        args.stack,
+        voxel_size_um=args.voxel_size_um,
+        drop_top=args.drop_top,
+        drop_bottom=args.drop_bottom,
+    )
     settings = PreprocessSettings(
         ring_removal=not args.no_ring_removal,
         cupping_correction=not args.no_cupping_correction,
@@ -224,8 +249,14 @@ def ct_segment(args: argparse.Namespace) -> int:
         inputs.append(Path(args.formulations))
     record = provenance(inputs, config)
     with atomic_path(args.labels) as tmp:
-        seg = segment_scan(stack, survey, settings, thresholds, labels_path=tmp,
-                           description="compax labels; provenance: " + provenance_json(record))
+        seg = segment_scan(
+            stack,
+            survey,
+            settings,
+            thresholds,
+            labels_path=tmp,
+            description="compax labels; provenance: " + provenance_json(record),
+        )
 
     table = thresholds.table()
     table["achieved_fraction"] = [seg.achieved[p] for p in table["phase"]]
@@ -236,8 +267,9 @@ def ct_segment(args: argparse.Namespace) -> int:
         "v_voi_mm3": survey.v_voi_mm3,
         "targets": thresholds.targets,
         "achieved": seg.achieved,
-        "max_abs_fraction_error": max(abs(seg.achieved[p] - thresholds.targets[p])
-                                      for p in seg.achieved),
+        "max_abs_fraction_error": max(
+            abs(seg.achieved[p] - thresholds.targets[p]) for p in seg.achieved
+        ),
         "thresholds": thresholds.record(),
         "voxel_size_um": stack.voxel_size_um,
         "shape": list(stack.shape),
@@ -250,11 +282,21 @@ def ct_segment(args: argparse.Namespace) -> int:
         title += f" (aluminium: unsmoothed gray {al[0]}-{al[1]})"
     save_histogram_png(args.histogram_png, hist, bounds, title=title)
     vs = stack.voxel_size_mm
-    save_slices_png(args.axial_png, [seg.axial_labels], ["central section along the height"],
-                    vs, suptitle=Path(args.stack).name)
+    save_slices_png(
+        args.axial_png,
+        [seg.axial_labels],
+        ["central section along the height"],
+        vs,
+        suptitle=Path(args.stack).name,
+    )
     zs = list(seg.transverse)
-    save_slices_png(args.transverse_png, [seg.transverse[z][0] for z in zs],
-                    [f"slice {z}" for z in zs], vs, suptitle=Path(args.stack).name)
+    save_slices_png(
+        args.transverse_png,
+        [seg.transverse[z][0] for z in zs],
+        [f"slice {z}" for z in zs],
+        vs,
+        suptitle=Path(args.stack).name,
+    )
     print(f"{args.stack}: max |achieved - target| = {summary['max_abs_fraction_error']:.2e}")
     return 0
 
@@ -303,8 +345,12 @@ def ct_tessellate(args: argparse.Namespace) -> int:
             raise InputError(f"expected a ct-segment summary ({error})", path) from None
         inputs.append(path)
     labels = open_stack(args.labels, voxel_size_um=voxel)
-    geometry = {"n_discs": args.n_discs, "n_sectors": args.n_sectors,
-                "ring_width_mm": args.ring_width_mm, "r_max_mm": args.r_max_mm}
+    geometry = {
+        "n_discs": args.n_discs,
+        "n_sectors": args.n_sectors,
+        "ring_width_mm": args.ring_width_mm,
+        "r_max_mm": args.r_max_mm,
+    }
     ds = radial_tessellation(labels, labels.voxel_size_mm, axis=axis, **geometry)
     record = provenance(inputs, {"geometry": geometry, "voxel_size_um": labels.voxel_size_um})
     write_netcdf_atomic(args.out, ds, record)
@@ -354,16 +400,22 @@ def ct_compare(args: argparse.Namespace) -> int:
         diff.insert(0, "before", names[k - 1])
         frames.append(diff)
     differences = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
-    record = provenance(args.tessellations, {"n_boot": args.n_boot, "alpha": args.alpha,
-                                             "names": names})
+    record = provenance(
+        args.tessellations, {"n_boot": args.n_boot, "alpha": args.alpha, "names": names}
+    )
     write_csv_atomic(args.profiles_csv, profiles, record)
     write_csv_atomic(args.differences_csv, differences, record)
     figure_dir = Path(args.figure_dir)
     figure_dir.mkdir(parents=True, exist_ok=True)
     for phase in datasets[0]["phase"].values:
         last = differences[differences["after"] == names[-1]] if frames else None
-        save_profiles_png(figure_dir / f"{phase}.png", profiles, str(phase), differences=last,
-                          title=f"volume distribution of {phase}")
+        save_profiles_png(
+            figure_dir / f"{phase}.png",
+            profiles,
+            str(phase),
+            differences=last,
+            title=f"volume distribution of {phase}",
+        )
     n_sig = int(differences["significant"].sum()) if frames else 0
     print(f"compared {len(datasets)} scans: {n_sig} significant changes")
     return 0

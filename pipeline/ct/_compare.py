@@ -32,8 +32,17 @@ def radial_profiles(tessellations: Sequence[xr.Dataset], names: Sequence[str]) -
         frame["r_mm"] = ds["ring_center_mm"].values[frame["ring"].values - 1]
         frame.insert(0, "scan", name)
         frames.append(
-            frame[["scan", "disc", "phase", "ring", "r_mm", "volume_fraction_mean",
-                   "volume_fraction_std"]]
+            frame[
+                [
+                    "scan",
+                    "disc",
+                    "phase",
+                    "ring",
+                    "r_mm",
+                    "volume_fraction_mean",
+                    "volume_fraction_std",
+                ]
+            ]
         )
     return pd.concat(frames, ignore_index=True)
 
@@ -109,8 +118,9 @@ def compare_scans(
     phases = before["phase"].values
     discs = before["disc"].values
     rings = before["ring"].values
-    grid = np.meshgrid(np.arange(len(phases)), np.arange(len(discs)), np.arange(len(rings)),
-                       indexing="ij")
+    grid = np.meshgrid(
+        np.arange(len(phases)), np.arange(len(discs)), np.arange(len(rings)), indexing="ij"
+    )
     frame = pd.DataFrame(
         {
             "disc": discs[grid[1].ravel()],
@@ -153,20 +163,32 @@ def save_profiles_png(
     plt = _figure()
     data = profiles[profiles["phase"] == phase]
     discs = sorted(data["disc"].unique())
-    fig, axes = plt.subplots(1, len(discs), figsize=(4.2 * len(discs), 3.6), squeeze=False,
-                             sharey=True)
+    fig, axes = plt.subplots(
+        1, len(discs), figsize=(4.2 * len(discs), 3.6), squeeze=False, sharey=True
+    )
     markers = "osd^v<>"
-    for ax, disc in zip(axes[0], discs):
+    for ax, disc in zip(axes[0], discs, strict=True):
         for k, (scan, group) in enumerate(data[data["disc"] == disc].groupby("scan", sort=False)):
-            ax.errorbar(group["r_mm"], group["volume_fraction_mean"],
-                        yerr=group["volume_fraction_std"], marker=markers[k % 7], ms=3,
-                        capsize=2, lw=0.8, label=scan)
+            ax.errorbar(
+                group["r_mm"],
+                group["volume_fraction_mean"],
+                yerr=group["volume_fraction_std"],
+                marker=markers[k % 7],
+                ms=3,
+                capsize=2,
+                lw=0.8,
+                label=scan,
+            )
         if differences is not None:
-            sig = differences[(differences["disc"] == disc) & (differences["phase"] == phase)
-                              & differences["significant"]]
+            sig = differences[
+                (differences["disc"] == disc)
+                & (differences["phase"] == phase)
+                & differences["significant"]
+            ]
             top = data[data["disc"] == disc]["volume_fraction_mean"].max()
-            ax.plot(sig["r_mm"], np.full(len(sig), top * 1.05), "k*", ms=5,
-                    label="significant change")
+            ax.plot(
+                sig["r_mm"], np.full(len(sig), top * 1.05), "k*", ms=5, label="significant change"
+            )
         ax.set_title(f"disc {disc}", fontsize=9)
         ax.set_xlabel("r (mm)")
     axes[0][0].set_ylabel(f"volume fraction of {phase}")

@@ -6,8 +6,6 @@ import numpy as np
 from scipy import ndimage
 from skimage.filters import threshold_otsu
 
-from pipeline._errors import InputError
-
 _COARSE_TARGET = 512
 
 
@@ -100,18 +98,3 @@ def slice_mask(plane: np.ndarray, threshold: float, *, closing_vox: int = 2) -> 
 def touches_border(mask: np.ndarray) -> bool:
     """Whether a slice mask reaches the edge of the field of view."""
     return bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
-
-
-def specimen_volume(v_voi_mm3: float, h_mm: float, h_voi_mm: float) -> float:
-    r"""Specimen volume from the VOI volume (thesis Ch. 4.5).
-
-    Notes
-    -----
-    .. math:: V = V_\mathrm{VOI} \, \frac{h}{h_\mathrm{VOI}}
-
-    with :math:`h` the measured specimen height and :math:`h_\mathrm{VOI}` the analysed
-    height (9.54 mm in the thesis).
-    """
-    if h_voi_mm <= 0 or h_mm <= 0:
-        raise InputError(f"heights: expected positive h and h_VOI, got {h_mm}, {h_voi_mm}")
-    return v_voi_mm3 * h_mm / h_voi_mm

@@ -75,7 +75,7 @@ def save_slices_png(
     from matplotlib.patches import Patch
 
     fig, axes = plt.subplots(1, len(images), figsize=(4.2 * len(images), 4.6), squeeze=False)
-    for ax, image, title in zip(axes[0], images, titles):
+    for ax, image, title in zip(axes[0], images, titles, strict=True):
         h, w = image.shape
         ax.imshow(
             colour_labels(image),

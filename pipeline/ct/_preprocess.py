@@ -14,6 +14,7 @@ from scipy import ndimage
 from pipeline._errors import InputError
 
 _TRUNCATE = 4.0
+RHO_BINS_PER_VOX = 4
 # The outer rim (r > 0.92 R) is darkened by the partial volume with air: left out of the fit.
 _CUPPING_U_MAX = 0.85
 
@@ -52,9 +53,7 @@ class PreprocessSettings:
                 f"ring_filter_vox: expected an odd length >= 3, got {self.ring_filter_vox}"
             )
         if self.smoothing_sigma_vox < 0:
-            raise InputError(
-                f"smoothing_sigma_vox: expected >= 0, got {self.smoothing_sigma_vox}"
-            )
+            raise InputError(f"smoothing_sigma_vox: expected >= 0, got {self.smoothing_sigma_vox}")
 
     @property
     def halo(self) -> int:
@@ -75,12 +74,16 @@ def to_gray8(block: np.ndarray) -> np.ndarray:
 
 
 def rotation_radius(shape_yx: tuple[int, int], center_yx=None) -> np.ndarray:
-    """Integer distance (voxels) of every pixel from the rotation axis, as int32."""
+    """Distance of every pixel from the rotation axis in bins of 1/4 voxel, as int32.
+
+    Ring artifacts are about one detector pixel wide; quarter-voxel bins resolve them
+    (whole-voxel bins would average a ring with its flanks).
+    """
     ny, nx = shape_yx
     cy, cx = ((ny - 1) / 2, (nx - 1) / 2) if center_yx is None else center_yx
     y = (np.arange(ny, dtype=np.float32) - np.float32(cy))[:, None]
     x = (np.arange(nx, dtype=np.float32) - np.float32(cx))[None, :]
-    return np.rint(np.sqrt(y * y + x * x)).astype(np.int32)
+    return np.rint(np.sqrt(y * y + x * x) * RHO_BINS_PER_VOX).astype(np.int32)
 
 
 def ring_profile_sums(plane: np.ndarray, rho: np.ndarray) -> np.ndarray:
@@ -111,11 +114,16 @@ def ring_signal(
     signal is set to zero within ``ring_min_radius_vox`` of the axis.
     """
     counts = np.bincount(rho.ravel(), minlength=sums.size).astype(np.float64) * n_slices
+    filled = counts > 0
     with np.errstate(invalid="ignore", divide="ignore"):
-        profile = np.where(counts > 0, sums / counts, 0.0)
-    trend = ndimage.median_filter(profile, size=settings.ring_filter_vox, mode="nearest")
+        profile = np.where(filled, sums / counts, 0.0)
+    # Near the axis some quarter-voxel bins hold no pixel: interpolate them for the median.
+    bins = np.arange(sums.size)
+    profile = np.interp(bins, bins[filled], profile[filled])
+    size = settings.ring_filter_vox * RHO_BINS_PER_VOX + 1
+    trend = ndimage.median_filter(profile, size=size, mode="nearest")
     signal = (profile - trend).astype(np.float32)
-    signal[: int(np.ceil(settings.ring_min_radius_vox))] = 0.0
+    signal[: int(np.ceil(settings.ring_min_radius_vox * RHO_BINS_PER_VOX))] = 0.0
     return signal
 
 
@@ -171,7 +179,7 @@ def fit_cupping(
         the partial volume with the surrounding air darkens the rim.
     """
     hist = np.zeros((n_bands, 256))
-    for plane, mask, (cy, cx) in zip(planes, masks, centers_yx):
+    for plane, mask, (cy, cx) in zip(planes, masks, centers_yx, strict=True):
         ny, nx = plane.shape
         y = np.arange(ny)[:, None] - cy
         x = np.arange(nx)[None, :] - cx

@@ -50,8 +50,14 @@ _RING_GROUP = 32
 _BORDER_TOLERANCE = 0.02
 METHODS = ("unsmoothed-al", "smoothed")
 
-_FRACTION_KEYS = {"porosity": "pore", "pore": "pore", "binder": "binder",
-                  "sucrose": "sucrose", "aluminium": "aluminium", "aluminum": "aluminium"}
+_FRACTION_KEYS = {
+    "porosity": "pore",
+    "pore": "pore",
+    "binder": "binder",
+    "sucrose": "sucrose",
+    "aluminium": "aluminium",
+    "aluminum": "aluminium",
+}
 
 
 def phase_targets(volume_fractions: Mapping[str, float]) -> dict[str, float]:
@@ -170,7 +176,10 @@ def survey_scan(
             area = int(mask.sum())
             areas[z0 + k] = area
             if area:
-                centroids[z0 + k] = (mask.sum(axis=1) @ rows / area, mask.sum(axis=0) @ cols / area)
+                centroids[z0 + k] = (
+                    mask.sum(axis=1) @ rows / area,
+                    mask.sum(axis=0) @ cols / area,
+                )
                 border += touches_border(mask)
             if settings.ring_removal:
                 sums += ring_profile_sums(plane, rho)
@@ -233,7 +242,9 @@ class _Preprocessor:
         if self._cup_center is None or np.max(np.abs(center - self._cup_center)) > 0.25:
             self._cup_center = center
             self._cup = cupping_offset(
-                self.stack.shape[1:], tuple(center), self.survey.radius_vox,
+                self.stack.shape[1:],
+                tuple(center),
+                self.survey.radius_vox,
                 self.survey.cupping_coefficient,
             )
         return self._cup
@@ -244,8 +255,9 @@ class _Preprocessor:
         halo = self.settings.halo if self.settings.smoothing_sigma_vox > 0 else 0
         h0, h1 = max(z0 - halo, 0), min(z1 + halo, nz)
         raw = to_gray8(np.asarray(self.stack[h0:h1]))
-        masks = np.stack([slice_mask(raw[z - h0], self.survey.air_threshold)
-                          for z in range(z0, z1)])
+        masks = np.stack(
+            [slice_mask(raw[z - h0], self.survey.air_threshold) for z in range(z0, z1)]
+        )
         corrected = raw
         for k in range(h1 - h0):
             z = h0 + k
@@ -342,7 +354,7 @@ class ScanThresholds:
                         "threshold_fraction": share,
                         "lower_threshold": row["lower_threshold"] / PRIMARY_LEVELS_PER_GRAY,
                         "upper_threshold": row["upper_threshold"] / PRIMARY_LEVELS_PER_GRAY,
-                        "range_8bit": f"{int(row['range_8bit_first'])}-{int(row['range_8bit_last'])}",
+                        "range_8bit": _range(row),
                     }
                 )
             elif self.aluminium is not None:
@@ -355,7 +367,7 @@ class ScanThresholds:
                         "threshold_fraction": al["achieved_fraction"],
                         "lower_threshold": al["lower_threshold"],
                         "upper_threshold": np.inf,
-                        "range_8bit": f"{int(al['range_8bit_first'])}-{int(al['range_8bit_last'])}",
+                        "range_8bit": _range(al),
                     }
                 )
         return pd.DataFrame(rows)
@@ -369,6 +381,10 @@ class ScanThresholds:
         if self.aluminium is not None:
             out["aluminium_key"] = list(self.aluminium.keys[0])
         return out
+
+
+def _range(row) -> str:
+    return f"{int(row['range_8bit_first'])}-{int(row['range_8bit_last'])}"
 
 
 def scan_thresholds(
@@ -440,8 +456,10 @@ def _classify(primary, score, mask, start, keys, al_key, use_al):
                 if use_al:
                     if s > al_key[0] or (
                         s == al_key[0]
-                        and (p > al_key[1] or (p == al_key[1]
-                                               and splitmix(index, salt_al) >= al_key[2]))
+                        and (
+                            p > al_key[1]
+                            or (p == al_key[1] and splitmix(index, salt_al) >= al_key[2])
+                        )
                     ):
                         out[z, y, x] = 4
                         continue
@@ -449,7 +467,8 @@ def _classify(primary, score, mask, start, keys, al_key, use_al):
                 for k in range(n_keys):
                     kp, ks = keys[k, 0], keys[k, 1]
                     if p > kp or (
-                        p == kp and (s > ks or (s == ks and splitmix(index, salt_main) >= keys[k, 2]))
+                        p == kp
+                        and (s > ks or (s == ks and splitmix(index, salt_main) >= keys[k, 2]))
                     ):
                         phase += 1
                     else:
@@ -538,8 +557,9 @@ def segment_scan(
             z1 = min(z0 + slab, nz)
             smoothed, unsmoothed, masks = pre.slab(z0, z1)
             primary, score = _quantise(smoothed, unsmoothed)
-            labels = _classify(primary, score, masks, np.uint64(z0 * ny * nx), keys, al_key,
-                               use_al)
+            labels = _classify(
+                primary, score, masks, np.uint64(z0 * ny * nx), keys, al_key, use_al
+            )
             counts += np.bincount(labels.ravel(), minlength=5)[:5]
             for k, z in enumerate(range(z0, z1)):
                 column = int(round(survey.axis.at(z)[1]))
@@ -567,7 +587,7 @@ def segment_scan(
         if writer is not None:
             writer.close()
     inside = counts[1:].sum()
-    achieved = dict(zip(PHASES, (counts[1:] / inside).tolist()))
+    achieved = dict(zip(PHASES, (counts[1:] / inside).tolist(), strict=True))
     return Segmentation(
         counts=counts,
         achieved=achieved,

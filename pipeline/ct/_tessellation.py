@@ -313,8 +313,9 @@ class TessellationAccumulator:
             return self._map
         return np.stack(
             [
-                _element_map(ny, nx, *self.axis.at(z), sy, sx, self.w, self.n_rings,
-                             self.n_sectors)
+                _element_map(
+                    ny, nx, *self.axis.at(z), sy, sx, self.w, self.n_rings, self.n_sectors
+                )
                 for z in range(z0, z1)
             ]
         )
@@ -348,13 +349,27 @@ class TessellationAccumulator:
             [np.flatnonzero(self.disc_of_slice == d)[[0, -1]] for d in range(self.n_discs)]
         )
         return _tessellation_dataset(
-            fraction, specimen, coverage, element_volume, edges, disc_edges,
-            self.voxel_size_mm, self.n_sectors, self.axis,
+            fraction,
+            specimen,
+            coverage,
+            element_volume,
+            edges,
+            disc_edges,
+            self.voxel_size_mm,
+            self.n_sectors,
+            self.axis,
         )
 
 
 def _tessellation_dataset(
-    fraction, specimen, coverage, element_volume, edges, disc_edges, voxel_size_mm, n_sectors,
+    fraction,
+    specimen,
+    coverage,
+    element_volume,
+    edges,
+    disc_edges,
+    voxel_size_mm,
+    n_sectors,
     axis,
 ) -> xr.Dataset:
     n_rings = element_volume.size

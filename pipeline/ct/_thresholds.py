@@ -272,11 +272,6 @@ def fraction_thresholds(
     return _from_values(values, phases, f, secondary, tie, levels_per_8bit)
 
 
-def histogram_thresholds(counts, fractions: Mapping[str, float], *, levels_per_8bit=1.0):
-    """:func:`fraction_thresholds` of a histogram given as counts per integer level."""
-    return fraction_thresholds(GrayHistogram(counts, levels_per_8bit), fractions)
-
-
 def _is_int(values: np.ndarray) -> bool:
     return np.issubdtype(values.dtype, np.integer)
 
@@ -321,12 +316,16 @@ def _from_values(values, phases, f, secondary, tie, levels_per_8bit) -> Fraction
     achieved_counts = np.bincount(phase, minlength=len(phases))
     integer = _is_int(values)
     thresholds = np.array(
-        [_effective_threshold(primary, k, integer, n_k) for k, n_k in zip(keys, counts_below)]
+        [
+            _effective_threshold(primary, k, integer, n_k)
+            for k, n_k in zip(keys, counts_below, strict=True)
+        ]
     )
     gray8 = _to_8bit(primary, levels_per_8bit, integer)
     hist8 = np.bincount(gray8, minlength=256).astype(float)
-    return _result(phases, f, keys, thresholds, achieved_counts / n, hist8, n, levels_per_8bit,
-                   integer)
+    return _result(
+        phases, f, keys, thresholds, achieved_counts / n, hist8, n, levels_per_8bit, integer
+    )
 
 
 def _effective_threshold(primary, key, integer, n_k) -> float:
@@ -354,7 +353,9 @@ def _ranges_8bit(thresholds, levels_per_8bit, hist8, f, n) -> tuple[list, np.nda
     edges = [0, *bounds, 256]
     ranges = [(edges[k], edges[k + 1] - 1) for k in range(len(edges) - 1)]
     cum = np.concatenate([[0.0], np.cumsum(hist8)])
-    fractions = np.array([(cum[b] - cum[a]) / n for a, b in zip(edges[:-1], edges[1:])])
+    fractions = np.array(
+        [(cum[b] - cum[a]) / n for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    )
     return ranges, fractions
 
 
@@ -364,10 +365,10 @@ def _result(phases, f, keys, thresholds, achieved, hist8, n, levels_per_8bit, in
         phases=phases,
         thresholds=thresholds,
         keys=keys,
-        targets=dict(zip(phases, map(float, f))),
-        achieved=dict(zip(phases, map(float, achieved))),
-        ranges_8bit={p: (int(a), int(b)) for p, (a, b) in zip(phases, ranges)},
-        achieved_8bit=dict(zip(phases, map(float, frac8))),
+        targets=dict(zip(phases, map(float, f), strict=True)),
+        achieved=dict(zip(phases, map(float, achieved), strict=True)),
+        ranges_8bit={p: (int(a), int(b)) for p, (a, b) in zip(phases, ranges, strict=True)},
+        achieved_8bit=dict(zip(phases, map(float, frac8), strict=True)),
         n_voxels=float(n),
         integer_levels=integer,
     )
@@ -404,5 +405,6 @@ def _from_histogram(hist: GrayHistogram, phases, f) -> FractionThresholds:
     s = hist.levels_per_8bit
     g8 = np.clip(np.floor((np.arange(counts.shape[0]) + 0.5) / s), 0, 255).astype(np.int64)
     hist8 = np.bincount(g8, weights=level_totals, minlength=256)
-    return _result(phases, f, tuple(keys), np.array(thresholds), phase_counts / n, hist8, n, s,
-                   True)
+    return _result(
+        phases, f, tuple(keys), np.array(thresholds), phase_counts / n, hist8, n, s, True
+    )

@@ -71,7 +71,10 @@ class PhantomSpec:
     diameter_mm: float = 1.1
     fractions: Mapping[str, float] = field(
         default_factory=lambda: {
-            "pore": 0.0934, "binder": 0.2248, "sucrose": 0.6176, "aluminium": 0.0642
+            "pore": 0.0934,
+            "binder": 0.2248,
+            "sucrose": 0.6176,
+            "aluminium": 0.0642,
         }
     )
     sucrose_size_um: tuple[float, float] = (106.0, 355.0)
@@ -203,7 +206,7 @@ def _stamp_spheres(labels, rng, diameter_um, voxel_um, value, target_voxels) -> 
         centers = np.column_stack(np.unravel_index(centers_idx, labels.shape)).astype(float)
         centers += rng.uniform(-0.5, 0.5, size=centers.shape)
         radii = rng.uniform(*diameter_um, size=batch) / voxel_um / 2
-        for c, rad in zip(centers, radii):
+        for c, rad in zip(centers, radii, strict=True):
             pts = np.rint(c).astype(int) + offsets
             keep = np.all((pts >= 0) & (pts < shape), axis=1)
             pts = pts[keep]
@@ -245,8 +248,13 @@ def phantom_image(labels: np.ndarray, spec: PhantomSpec, noise_seed: int = 0) ->
     """
     rng = np.random.default_rng(noise_seed)
     gray_table = np.array(
-        [spec.gray["air"], spec.gray["pore"], spec.gray["binder"], spec.gray["sucrose"],
-         spec.gray["aluminium"]],
+        [
+            spec.gray["air"],
+            spec.gray["pore"],
+            spec.gray["binder"],
+            spec.gray["sucrose"],
+            spec.gray["aluminium"],
+        ],
         dtype=np.float32,
     )
     image = gray_table[labels]
@@ -259,7 +267,10 @@ def phantom_image(labels: np.ndarray, spec: PhantomSpec, noise_seed: int = 0) ->
     image -= (spec.cupping * np.clip(1 - (r / radius) ** 2, 0, None)).astype(np.float32)
     rho = np.hypot(yy - (ny - 1) / 2, xx - (nx - 1) / 2)
     ring_rng = np.random.default_rng(spec.seed + 7919)
-    for rho_j in ring_rng.uniform(0.1, 0.9, size=spec.n_rings) * radius:
+    # Ring radii spread over the specimen (about one per detector defect, well apart).
+    slots = np.linspace(0.15, 0.85, max(spec.n_rings, 1))
+    jitter = ring_rng.uniform(-0.02, 0.02, size=slots.size)
+    for rho_j in (slots + jitter)[: spec.n_rings] * radius:
         sign = ring_rng.choice([-1.0, 1.0])
         image += (sign * spec.ring_amplitude * np.exp(-0.5 * (rho - rho_j) ** 2)).astype(
             np.float32
@@ -273,7 +284,7 @@ def phantom_image(labels: np.ndarray, spec: PhantomSpec, noise_seed: int = 0) ->
 def true_fractions(labels: np.ndarray) -> dict[str, float]:
     """Volume fractions of the phases inside the specimen (labels 1–4)."""
     counts = np.bincount(labels.ravel(), minlength=5)[1:5].astype(float)
-    return dict(zip(PHASE_LABELS, counts / counts.sum()))
+    return {k: float(v) for k, v in zip(PHASE_LABELS, counts / counts.sum(), strict=True)}
 
 
 def write_phantom(
@@ -318,7 +329,11 @@ def write_phantom(
     truth = directory / f"{name}_truth.json"
     truth.write_text(
         json.dumps(
-            {"spec": spec.to_dict(), "noise_seed": noise_seed, "fractions": true_fractions(labels)},
+            {
+                "spec": spec.to_dict(),
+                "noise_seed": noise_seed,
+                "fractions": true_fractions(labels),
+            },
             indent=2,
             sort_keys=True,
         )

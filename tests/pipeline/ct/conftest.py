@@ -20,3 +20,8 @@ def small_scan(tmp_path_factory, small_labels):
     """An NRecon-style folder of the small phantom and its truth."""
     root = tmp_path_factory.mktemp("scan")
     return write_phantom(root / "A", SMALL, name="A", labels=small_labels, noise_seed=1)
+
+
+@pytest.fixture(scope="session")
+def small_spec() -> PhantomSpec:
+    return SMALL

@@ -46,9 +46,13 @@ def test_multipage_and_ome(tmp_path, volume, dtype, ome):
     data = volume.astype(dtype) * (257 if dtype == np.uint16 else 1)
     path = tmp_path / ("v.ome.tif" if ome else "v.tif")
     if ome:
-        tifffile.imwrite(path, data, ome=True, compression="zlib",
-                         metadata={"axes": "ZYX", "PhysicalSizeX": 10.0,
-                                   "PhysicalSizeXUnit": "µm"})
+        tifffile.imwrite(
+            path,
+            data,
+            ome=True,
+            compression="zlib",
+            metadata={"axes": "ZYX", "PhysicalSizeX": 10.0, "PhysicalSizeXUnit": "µm"},
+        )
         stack = open_stack(path)
         assert stack.voxel_size_um == pytest.approx(10.0)
     else:

@@ -10,22 +10,20 @@ import numpy as np
 from pipeline.io.ct_stack import open_stack
 from pipeline.synthetic.phantom import PhantomSpec, phantom_image, phantom_labels, true_fractions
 
-from .conftest import SMALL
+
+def test_deterministic_by_seed(small_labels, small_spec):
+    assert np.array_equal(phantom_labels(small_spec), small_labels)
+    assert not np.array_equal(phantom_labels(replace(small_spec, seed=1)), small_labels)
+    a = phantom_image(small_labels, small_spec, noise_seed=3)
+    assert np.array_equal(a, phantom_image(small_labels, small_spec, noise_seed=3))
+    assert not np.array_equal(a, phantom_image(small_labels, small_spec, noise_seed=4))
 
 
-def test_deterministic_by_seed(small_labels):
-    assert np.array_equal(phantom_labels(SMALL), small_labels)
-    assert not np.array_equal(phantom_labels(replace(SMALL, seed=1)), small_labels)
-    a = phantom_image(small_labels, SMALL, noise_seed=3)
-    assert np.array_equal(a, phantom_image(small_labels, SMALL, noise_seed=3))
-    assert not np.array_equal(a, phantom_image(small_labels, SMALL, noise_seed=4))
-
-
-def test_fractions_and_geometry(small_labels):
+def test_fractions_and_geometry(small_labels, small_spec):
     truth = true_fractions(small_labels)
-    for phase, target in SMALL.fractions.items():
+    for phase, target in small_spec.fractions.items():
         assert abs(truth[phase] - target) < 2e-3
-    radius_vox = SMALL.diameter_mm * 100 / 2
+    radius_vox = small_spec.diameter_mm * 100 / 2
     area = (small_labels > 0).sum(axis=(1, 2)).mean()
     assert abs(np.sqrt(area / np.pi) - radius_vox) < 0.5
     # Aluminium spheres of 25 um: ~2.5 voxels across, i.e. about 8 voxels each.
@@ -36,8 +34,9 @@ def test_fractions_and_geometry(small_labels):
 
 
 def test_core_enrichment_profile():
-    spec = PhantomSpec(shape=(16, 112, 112), diameter_mm=0.95, sucrose_size_um=(60.0, 150.0),
-                       core_enrichment=0.15)
+    spec = PhantomSpec(
+        shape=(16, 112, 112), diameter_mm=0.95, sucrose_size_um=(60.0, 150.0), core_enrichment=0.15
+    )
     labels = phantom_labels(spec)
     _, y, x = np.meshgrid(*(np.arange(s) for s in labels.shape), indexing="ij")
     r = np.hypot(y - 55.5, x - 55.5) / 47.5

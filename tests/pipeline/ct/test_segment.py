@@ -21,8 +21,6 @@ from pipeline.ct._preprocess import gaussian_smooth
 from pipeline.io.ct_stack import open_stack
 from pipeline.synthetic.phantom import phantom_image, phantom_labels, true_fractions
 
-from .conftest import SMALL
-
 
 @pytest.fixture(scope="module")
 def segmented(small_scan, small_labels):
@@ -63,28 +61,30 @@ def test_aluminium_recall_twice_the_smoothed_threshold(segmented, small_labels):
     assert better.loc["sucrose", "recall"] > 0.7
 
 
-def test_survey_finds_volume_axis_and_cupping(segmented, small_labels):
+def test_survey_finds_volume_axis_and_cupping(segmented, small_labels, small_spec):
     survey, _, _ = segmented
     true_volume = (small_labels > 0).sum() * 1e-6
     assert survey.v_voi_mm3 == pytest.approx(true_volume, rel=0.04)
-    center = ((SMALL.shape[1] - 1) / 2, (SMALL.shape[2] - 1) / 2)
+    center = ((small_spec.shape[1] - 1) / 2, (small_spec.shape[2] - 1) / 2)
     assert np.allclose(survey.axis.center_yx, center, atol=0.5)
-    assert survey.cupping_coefficient == pytest.approx(SMALL.cupping, abs=3.0)
+    assert survey.cupping_coefficient == pytest.approx(small_spec.cupping, abs=3.0)
 
 
 def test_pictures_and_tables(segmented):
-    _, truth, out = segmented
+    survey, truth, out = segmented
     thresholds, seg, labels = out["unsmoothed-al"]
-    column = int(round((SMALL.shape[2] - 1) / 2))
-    assert np.array_equal(seg.axial_labels, labels[:, :, column])
+    # The axial section runs through the fitted axis column of every slice.
+    for z in (0, 15, 31):
+        column = int(round(survey.axis.at(z)[1]))
+        assert np.array_equal(seg.axial_labels[z], labels[z, :, column])
     assert sorted(seg.transverse) == [5, 16, 26]
     table = thresholds.table()
     assert list(table["phase"]) == list(truth)
     assert table["target_fraction"].tolist() == pytest.approx(list(truth.values()))
 
 
-def test_slab_smoothing_equals_whole_volume(small_labels):
-    volume = phantom_image(small_labels, SMALL, 2).astype(np.float32)
+def test_slab_smoothing_equals_whole_volume(small_labels, small_spec):
+    volume = phantom_image(small_labels, small_spec, 2).astype(np.float32)
     settings = PreprocessSettings(smoothing_sigma_vox=1.2)
     whole = ndimage.gaussian_filter(volume, 1.2, mode="nearest", truncate=4.0)
     h = settings.halo
@@ -95,24 +95,26 @@ def test_slab_smoothing_equals_whole_volume(small_labels):
         assert np.allclose(block[z0 - lo : z1 - lo], whole[z0:z1], atol=1e-4)
 
 
-def test_ring_removal_reduces_rings(tmp_path, small_labels):
+def test_ring_removal_reduces_rings(tmp_path, small_labels, small_spec):
     from pipeline.synthetic.phantom import write_phantom
 
-    spec = replace(SMALL, ring_amplitude=15.0, noise_sigma=2.0, n_rings=6, cupping=0.0)
+    spec = replace(small_spec, ring_amplitude=15.0, noise_sigma=2.0, n_rings=6, cupping=0.0)
     paths = write_phantom(tmp_path / "r", spec, name="r", labels=small_labels)
     stack = open_stack(paths["slices"])
     clean = phantom_image(small_labels, replace(spec, ring_amplitude=0.0), 0).astype(float)
-    for removal, limit in ((False, None), (True, None)):
-        settings = PreprocessSettings(ring_removal=removal, smoothing_sigma_vox=0.0,
-                                      cupping_correction=False)
+    inside = small_labels > 0  # outside, negative rings are clipped at gray 0
+    for removal in (False, True):
+        settings = PreprocessSettings(
+            ring_removal=removal, smoothing_sigma_vox=0.0, cupping_correction=False
+        )
         survey = survey_scan(stack, settings)
         from pipeline.ct._segment import _Preprocessor
 
         _, unsmoothed, _ = _Preprocessor(stack, survey, settings).slab(0, stack.shape[0])
-        error = np.sqrt(np.mean((unsmoothed - clean) ** 2))
+        error = np.sqrt(np.mean((unsmoothed - clean)[inside] ** 2))
         if not removal:
             raw_error = error
-    assert error < 0.6 * raw_error
+    assert error < 0.5 * raw_error
 
 
 def test_empty_mask_raises(tmp_path):
@@ -127,10 +129,10 @@ def test_empty_mask_raises(tmp_path):
         survey_scan(stack, PreprocessSettings())
 
 
-def test_specimen_beyond_field_of_view_raises(tmp_path):
+def test_specimen_beyond_field_of_view_raises(tmp_path, small_spec):
     import tifffile
 
-    spec = replace(SMALL, shape=(8, 112, 112), offset_yx=(0.0, 30.0))
+    spec = replace(small_spec, shape=(8, 112, 112), offset_yx=(0.0, 30.0))
     image = phantom_image(phantom_labels(spec), spec, 0)
     tifffile.imwrite(tmp_path / "off.tif", image)
     stack = open_stack(tmp_path / "off.tif", voxel_size_um=10)

@@ -50,8 +50,9 @@ def test_known_radial_fractions_with_offset_and_tilt():
     shape = (30, 96, 96)
     center, slope = (50.3, 44.8), (0.02, -0.03)
     labels = _cylinder(shape, radius=40, center=center, slope=slope, inner=20)
-    ds = radial_tessellation(labels, 0.01, n_discs=3, n_sectors=8, ring_width_mm=0.05,
-                             r_max_mm=0.4)
+    ds = radial_tessellation(
+        labels, 0.01, n_discs=3, n_sectors=8, ring_width_mm=0.05, r_max_mm=0.4
+    )
     axis = SpecimenAxis(tuple(ds.attrs["axis_center_yx"]), tuple(ds.attrs["axis_slope_yx"]))
     assert np.allclose(axis.center_yx, center, atol=0.05)
     assert np.allclose(axis.slope_yx, slope, atol=0.003)
@@ -72,8 +73,9 @@ def test_fractions_sum_to_one_and_mean_matches(seed):
     labels = _cylinder((9, 64, 64), radius=30)
     inside = labels > 0
     labels[inside] = rng.integers(1, 5, size=int(inside.sum()))
-    ds = radial_tessellation(labels, 0.01, n_sectors=6, ring_width_mm=0.05, r_max_mm=0.3,
-                             axis=(31.5, 31.5))
+    ds = radial_tessellation(
+        labels, 0.01, n_sectors=6, ring_width_mm=0.05, r_max_mm=0.3, axis=(31.5, 31.5)
+    )
     vf = ds["volume_fraction"]
     assert np.allclose(vf.sum("phase").values, 1.0)
     assert np.allclose(ds["mean_volume_fraction"].values, vf.mean("sector").values)
@@ -93,8 +95,7 @@ def test_lazy_stack_equals_array(tmp_path):
     geometry = {"n_sectors": 4, "ring_width_mm": 0.05, "r_max_mm": 0.25}
     a = radial_tessellation(labels, 0.01, **geometry)
     b = radial_tessellation(stack, stack.voxel_size_mm, **geometry)
-    assert np.array_equal(a["volume_fraction"].values, b["volume_fraction"].values,
-                          equal_nan=True)
+    assert np.array_equal(a["volume_fraction"].values, b["volume_fraction"].values, equal_nan=True)
 
 
 def test_fit_axis_ignores_outlier_slices():
@@ -115,11 +116,11 @@ def test_off_centre_beyond_field_of_view_raises():
 
 def test_empty_labels_raise():
     with pytest.raises(InputError, match="specimen voxels"):
-        radial_tessellation(np.zeros((6, 32, 32), np.uint8), 0.01, ring_width_mm=0.05,
-                            r_max_mm=0.1)
+        radial_tessellation(
+            np.zeros((6, 32, 32), np.uint8), 0.01, ring_width_mm=0.05, r_max_mm=0.1
+        )
 
 
 def test_ring_width_must_divide_r_max():
     with pytest.raises(InputError, match="integer"):
-        radial_tessellation(np.ones((6, 32, 32), np.uint8), 0.01, ring_width_mm=0.07,
-                            r_max_mm=0.1)
+        radial_tessellation(np.ones((6, 32, 32), np.uint8), 0.01, ring_width_mm=0.07, r_max_mm=0.1)

@@ -71,8 +71,12 @@ def test_histogram_matches_thesis_targets_to_1e4():
     rng = np.random.default_rng(3)
     n = 2_000_000
     levels = np.concatenate(
-        [rng.normal(15, 8, n // 10), rng.normal(60, 15, n // 4), rng.normal(170, 30, n // 2),
-         rng.normal(250, 4, n - n // 10 - n // 4 - n // 2)]
+        [
+            rng.normal(15, 8, n // 10),
+            rng.normal(60, 15, n // 4),
+            rng.normal(170, 30, n // 2),
+            rng.normal(250, 4, n - n // 10 - n // 4 - n // 2),
+        ]
     )
     values = np.clip(np.rint(levels), 0, 255).astype(np.uint8)
     targets = {"pore": 0.093428, "binder": 0.224780, "sucrose": 0.617609, "aluminium": 0.064183}

@@ -1,0 +1,31 @@
+"""Quasi-static particle-mechanics solver for sphere packings (thesis Ch. 1.2, 2.5).
+
+Compaction is a sequence of quasi-static load steps; in each step the force balance of every
+particle, with forces from an analytical contact law of :mod:`contact` (Hertz, the nonlocal
+formulation with curvature corrections), is solved by a Newton trust-region method with an
+analytic sparse Jacobian.
+"""
+
+from ._contacts import Contacts, detect_contacts, effective_radius, impinged_pairs
+from ._march import march
+from ._model import ContactLaw, CylindricalDie, Plane, Spheres
+from ._single import CONFIGURATIONS, single_particle, single_particle_walls
+from ._solver import StepResult, relative_residual, solve_step
+
+__all__ = [
+    "CONFIGURATIONS",
+    "ContactLaw",
+    "Contacts",
+    "CylindricalDie",
+    "Plane",
+    "Spheres",
+    "StepResult",
+    "detect_contacts",
+    "effective_radius",
+    "impinged_pairs",
+    "march",
+    "relative_residual",
+    "single_particle",
+    "single_particle_walls",
+    "solve_step",
+]

@@ -1,0 +1,361 @@
+r"""Contact detection, contact-law evaluation and the nonlocal triplets (Eqs 1.1-1.5, 2.16-2.37).
+
+A contact *c* joins particle ``i[c]`` to a particle ``j[c]`` or to a wall ``wall[c]``.  Its unit
+normal ``n[c]`` points from the centre of ``i`` towards the contact; the approach
+:math:`\gamma_c` is the overlap of the undeformed bodies (for a wall, the wall displacement
+:math:`\delta`).  Seen from a body *k*, the normal towards the contact is
+:math:`n^k_c = s\,n_c` with :math:`s = +1` for ``k = i`` and :math:`-1` for ``k = j``.
+
+A rigid flat wall is the symmetry plane of two equal spheres: its contact has
+:math:`E^* = E/(1-\nu^2)` and :math:`\mathbb{A}_k = R^{1-2k}` (the other body has
+:math:`E, R = \infty`), and only the particle's own other forces give a nonlocal displacement.
+This is the two-particle contact with :math:`\gamma = 2\delta` (DESIGN.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from contact.curvature import contact_force, contact_radius, curvature_coefficients
+from contact.hertz import effective_modulus
+from contact.impingement import is_impinged
+from contact.nonlocal_contact import nonlocal_compliance
+from contact.radius_correction import local_radial_compliance, nonlocal_radial_compliance
+
+from ._model import CylindricalDie, Plane, Spheres
+
+__all__ = [
+    "Contacts",
+    "Triplets",
+    "compliance_and_slope",
+    "detect_contacts",
+    "effective_radius",
+    "evaluate_law",
+    "impinged_pairs",
+    "triplets",
+]
+
+PLANE, CYLINDER, PAIR = 0, 1, 2
+
+
+@dataclass
+class Contacts:
+    """Candidate contacts of one configuration (see the module docstring for the conventions).
+
+    Attributes
+    ----------
+    i, j, wall, kind : (C,) int ndarrays
+        First particle; second particle or -1; wall index or -1; PLANE, CYLINDER or PAIR.
+    n : (C, 3) float ndarray
+        Unit normal from ``i`` towards the contact.
+    d : (C,) float ndarray
+        Length that turns the normal: centre distance (pair), radial distance (die), inf (plane).
+    gamma : (C,) float ndarray
+        Approach, mm (wall contacts: the wall displacement :math:`\delta`).
+    E_star : (C,) float ndarray
+        Effective modulus, MPa (Eq. 2.27).
+    coeffs : (C, n) float ndarray
+        Curvature sums :math:`\mathbb{A}, \mathbb{B}, \dots` (Eq. 2.21).
+    """
+
+    i: NDArray
+    j: NDArray
+    wall: NDArray
+    kind: NDArray
+    n: NDArray
+    d: NDArray
+    gamma: NDArray
+    E_star: NDArray
+    coeffs: NDArray
+
+    def __len__(self) -> int:
+        return self.i.shape[0]
+
+    @property
+    def key(self) -> NDArray:
+        """Integer identifying each contact across re-detections."""
+        other = np.where(self.j >= 0, self.j, -1 - self.wall)
+        return self.i.astype(np.int64) * (1 << 32) + (other.astype(np.int64) + (1 << 31))
+
+
+def _pairs(spheres: Spheres, margin: float) -> tuple[NDArray, NDArray]:
+    tree = cKDTree(spheres.position)
+    pairs = tree.query_pairs(2.0 * spheres.radius.max() + margin, output_type="ndarray")
+    if pairs.size == 0:
+        return np.zeros(0, int), np.zeros(0, int)
+    i, j = pairs[:, 0], pairs[:, 1]
+    gap = np.linalg.norm(spheres.position[j] - spheres.position[i], axis=1)
+    keep = gap < spheres.radius[i] + spheres.radius[j] + margin
+    return i[keep], j[keep]
+
+
+def detect_contacts(
+    spheres: Spheres, walls: list, terms: int, margin: float = 0.0, pairs=None
+) -> Contacts:
+    """Candidate contacts: bodies closer than ``margin`` (mm), found with ``cKDTree``.
+
+    Parameters
+    ----------
+    spheres : Spheres
+    walls : list of Plane or CylindricalDie
+    terms : int
+        Curvature-correction terms of the law.
+    margin : float
+        Gap below which a pair is kept as a candidate, mm.
+    pairs : tuple of two (P,) int ndarrays, optional
+        Reuse this candidate list of particle pairs instead of a new search.
+
+    Returns
+    -------
+    Contacts
+    """
+    x, R = spheres.position, spheres.radius
+    i_p, j_p = _pairs(spheres, margin) if pairs is None else pairs
+    dvec = x[j_p] - x[i_p]
+    d = np.linalg.norm(dvec, axis=1)
+    parts = [(i_p, j_p, -np.ones_like(i_p), np.full(i_p.shape, PAIR), dvec / d[:, None], d)]
+    gamma = [R[i_p] + R[j_p] - d]
+    for w, wall in enumerate(walls):
+        if isinstance(wall, Plane):
+            dist = (x - wall.point) @ wall.normal
+            near = np.flatnonzero(dist < R + margin)
+            n = np.broadcast_to(-wall.normal, (near.size, 3))
+            dd = np.full(near.size, np.inf)
+            g = R[near] - dist[near]
+            kind = PLANE
+        elif isinstance(wall, CylindricalDie):
+            rho = x[:, :2] - wall.centre
+            r = np.linalg.norm(rho, axis=1)
+            near = np.flatnonzero(R + r > wall.radius - margin)
+            n = np.zeros((near.size, 3))
+            n[:, :2] = rho[near] / np.maximum(r[near], 1e-300)[:, None]
+            dd = r[near]
+            g = R[near] + r[near] - wall.radius
+            kind = CYLINDER
+        else:
+            raise TypeError(f"unknown wall type {type(wall).__name__}")
+        parts.append((near, -np.ones_like(near), np.full(near.shape, w), np.full(near.shape, kind),
+                      n, dd))
+        gamma.append(g)
+    i, j, wall_idx, kind, n, d = (np.concatenate(p) for p in zip(*parts, strict=True))
+    i, j, wall_idx, kind = (a.astype(np.int64) for a in (i, j, wall_idx, kind))
+    E, nu = spheres.E, spheres.nu
+    is_pair = j >= 0
+    jj = np.where(is_pair, j, 0)
+    E_star = np.where(
+        is_pair,
+        effective_modulus(E[i], nu[i], E[jj], nu[jj]),
+        effective_modulus(E[i], nu[i], np.inf, 0.0),
+    )
+    R2 = np.where(is_pair, R[jj], np.inf)
+    return Contacts(
+        i=i,
+        j=j,
+        wall=wall_idx,
+        kind=kind,
+        n=np.ascontiguousarray(n, dtype=float).reshape(-1, 3),
+        d=d,
+        gamma=np.concatenate(gamma),
+        E_star=E_star,
+        coeffs=curvature_coefficients(R[i], R2, terms).reshape(-1, terms),
+    )
+
+
+def evaluate_law(gamma_eff: NDArray, contacts: Contacts) -> tuple[NDArray, NDArray, NDArray]:
+    r"""Radius, force and stiffness of the *n*-term law at :math:`\gamma + \gamma_\mathrm{NL}`.
+
+    Parameters
+    ----------
+    gamma_eff : (C,) ndarray
+        :math:`\gamma + \gamma_\mathrm{NL}`, mm; values <= 0 give no contact.
+    contacts : Contacts
+
+    Returns
+    -------
+    a, P, k : (C,) ndarrays
+        Contact radius (mm), force (N) and :math:`\mathrm{d}P/\mathrm{d}\gamma` (N/mm).
+
+    Notes
+    -----
+    With :math:`\gamma+\gamma_\mathrm{NL} = \sum_k \mathbb{A}_k a^{2k}/(2k-1)` and
+    :math:`P = 4E^*\sum_k k\mathbb{A}_k a^{2k+1}/((2k-1)(2k+1))` (Eqs 2.25-2.35),
+
+    .. math:: \frac{\mathrm{d}P}{\mathrm{d}\gamma} =
+              \frac{4E^*\sum_k k\mathbb{A}_k a^{2k}/(2k-1)}{\sum_k 2k\mathbb{A}_k a^{2k-1}/(2k-1)}
+              = 2E^*a
+
+    for every *n*, the classical stiffness of a frictionless axisymmetric contact.
+    """
+    a = contact_radius(gamma_eff, contacts.coeffs)
+    P = contact_force(a, contacts.coeffs, contacts.E_star)
+    return a, P, 2.0 * contacts.E_star * a
+
+
+@dataclass
+class Triplets:
+    r"""Ordered pairs of contacts (c, o) on one particle *k* (Eqs 1.4, 2.6, 2.17).
+
+    Attributes
+    ----------
+    c, o, k : (T,) int ndarrays
+        Considered contact, other contact and the particle they share.
+    sc, so : (T,) float ndarrays
+        Signs that turn ``n[c]``, ``n[o]`` into the normals seen from *k*.
+    cos_theta : (T,) float ndarray
+        :math:`\cos\theta` of the angle between the two normals at *k*.
+    """
+
+    c: NDArray
+    o: NDArray
+    k: NDArray
+    sc: NDArray
+    so: NDArray
+    cos_theta: NDArray
+
+
+def triplets(contacts: Contacts, active: NDArray | None = None) -> Triplets:
+    """All ordered pairs of distinct contacts sharing a particle.
+
+    Parameters
+    ----------
+    contacts : Contacts
+    active : (C,) bool ndarray, optional
+        Restrict to these contacts.
+
+    Returns
+    -------
+    Triplets
+    """
+    C = len(contacts)
+    idx = np.arange(C) if active is None else np.flatnonzero(active)
+    is_pair = contacts.j[idx] >= 0
+    ends_c = np.concatenate([idx, idx[is_pair]])
+    ends_k = np.concatenate([contacts.i[idx], contacts.j[idx][is_pair]])
+    ends_s = np.concatenate([np.ones(idx.size), -np.ones(int(is_pair.sum()))])
+    order = np.argsort(ends_k, kind="stable")
+    ends_c, ends_k, ends_s = ends_c[order], ends_k[order], ends_s[order]
+    if ends_k.size == 0:
+        empty = np.zeros(0, np.int64)
+        return Triplets(empty, empty, empty, np.zeros(0), np.zeros(0), np.zeros(0))
+    start = np.flatnonzero(np.r_[True, ends_k[1:] != ends_k[:-1]])
+    size = np.diff(np.r_[start, ends_k.size])
+    group_size = np.repeat(size, size)
+    group_start = np.repeat(start, size)
+    first = np.repeat(np.arange(ends_k.size), group_size)
+    offset = np.arange(first.size) - np.repeat(np.cumsum(group_size) - group_size, group_size)
+    second = np.repeat(group_start, group_size) + offset
+    keep = first != second
+    first, second = first[keep], second[keep]
+    c, o = ends_c[first], ends_c[second]
+    sc, so = ends_s[first], ends_s[second]
+    cos_theta = np.einsum("ij,ij->i", contacts.n[c], contacts.n[o]) * sc * so
+    return Triplets(c, o, ends_k[first], sc, so, np.clip(cos_theta, -1.0, 1.0))
+
+
+def compliance_and_slope(
+    cos_theta: NDArray, E: NDArray, nu: NDArray, R: NDArray
+) -> tuple[NDArray, NDArray]:
+    r"""Nonlocal compliance :math:`1/n^\mathrm{NL}` (Eq. 2.18) and its slope in :math:`\cos\theta`.
+
+    Notes
+    -----
+    With :math:`s = \sin(\theta/2) = \sqrt{(1-\cos\theta)/2}` and
+    :math:`g(s) = -2(1-\nu)/s - 2(1-2\nu) + (7-8\nu)s`,
+    :math:`1/n^\mathrm{NL} = (1+\nu)g/(4\pi RE)`, so
+
+    .. math:: \frac{\mathrm{d}(1/n^\mathrm{NL})}{\mathrm{d}\cos\theta}
+              = -\frac{1+\nu}{4\pi RE}\left[\frac{2(1-\nu)}{s^2} + 7 - 8\nu\right]\frac{1}{4s}
+    """
+    s = np.sqrt(np.maximum(0.5 * (1.0 - cos_theta), 1e-12))
+    theta = 2.0 * np.arcsin(np.minimum(s, 1.0))
+    value = nonlocal_compliance(theta, E, nu, R)
+    pref = (1.0 + nu) / (4.0 * np.pi * R * E)
+    slope = -pref * (2.0 * (1.0 - nu) / s**2 + 7.0 - 8.0 * nu) / (4.0 * s)
+    return value, slope
+
+
+def effective_radius(
+    a: NDArray, P: NDArray, gamma: NDArray, contacts: Contacts, spheres: Spheres
+) -> NDArray:
+    r"""Effective contact radius :math:`a'` of every contact (Eq. 2.6).
+
+    Parameters
+    ----------
+    a, P, gamma : (C,) ndarrays
+        Reference radius (mm), force (N) and approach (mm) of each contact.
+    contacts : Contacts
+    spheres : Spheres
+
+    Returns
+    -------
+    a_prime : (C,) ndarray
+        mm; ``a`` where ``a = 0``; ``nan`` where :math:`a > R` leaves Eq. 2.7 undefined.
+
+    Notes
+    -----
+    .. math:: a'_{ij} = a_{ij} + \frac12\Big[\frac{P_{ij}}{m^\mathrm{L}_{ij}}
+              + \sum_{h} \frac{P_{ih}}{m^\mathrm{NL}_{jih}}
+              + \sum_{k} \frac{P_{jk}}{m^\mathrm{NL}_{ijk}}\Big]
+
+    with :math:`1/m^\mathrm{L}` of Eq. 2.7 and the closed form of Eq. 2.14 for
+    :math:`1/m^\mathrm{NL}`.  A rigid wall contributes nothing; its contact moves with the
+    particle alone, which in the mirrored two-particle picture doubles the particle's terms and
+    cancels the factor 1/2.
+    """
+    E, nu, R = spheres.E, spheres.nu, spheres.radius
+    i, j = contacts.i, contacts.j
+    pair = j >= 0
+    jj = np.where(pair, j, i)
+    on = a > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ai = np.where(on, a, R[i])
+        aj = np.where(on, a, R[jj])
+        local = local_radial_compliance(ai, E[i], nu[i], R[i]) + np.where(
+            pair, local_radial_compliance(aj, E[jj], nu[jj], R[jj]), 0.0
+        )
+        total = P * local
+        t = triplets(contacts, P > 0)
+        theta = np.arccos(t.cos_theta)
+        k = t.k
+        m_nl = nonlocal_radial_compliance(theta, a[t.c], E[k], nu[k], R[k])
+        total = total + np.bincount(t.c, m_nl * P[t.o], minlength=a.size)
+    weight = np.where(pair, 0.5, 1.0)
+    return np.where(on, a + weight * total, 0.0)
+
+
+def impinged_pairs(
+    a_prime: NDArray, P: NDArray, contacts: Contacts, spheres: Spheres
+) -> tuple[NDArray, NDArray]:
+    r"""Pairs of loaded contacts on one particle whose contact discs touch (Eq. 2.37).
+
+    Parameters
+    ----------
+    a_prime : (C,) ndarray
+        Contact radii (effective or reference), mm.
+    P : (C,) ndarray
+        Contact forces, N; only contacts with :math:`P > 0` are checked.
+    contacts : Contacts
+    spheres : Spheres
+
+    Returns
+    -------
+    c, o : (M,) int ndarrays
+        Impinged pairs, each once (``c < o``).
+
+    Notes
+    -----
+    :math:`\theta_{co} \le \tan^{-1}(a'_c/(R-\gamma_c/2)) + \tan^{-1}(a'_o/(R-\gamma_o/2))`;
+    a wall contact enters with its two-particle equivalent :math:`\gamma = 2\delta`.
+    """
+    t = triplets(contacts, P > 0)
+    once = t.c < t.o
+    c, o, k = t.c[once], t.o[once], t.k[once]
+    g = np.where(contacts.j >= 0, contacts.gamma, 2.0 * contacts.gamma)
+    hit = is_impinged(
+        np.arccos(t.cos_theta[once]), a_prime[c], g[c], a_prime[o], g[o], spheres.radius[k]
+    )
+    return c[hit], o[hit]

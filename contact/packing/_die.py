@@ -1,0 +1,273 @@
+r"""Random polydisperse packings in a cylindrical die and their die compaction (Ch. 1.2).
+
+The initial packing is deterministic by seed: radii are drawn from a uniform distribution of
+diameters, centres uniformly in the die, and the overlaps are then relaxed by minimising the
+harmonic overlap energy :math:`\sum \tfrac12\xi^2` (L-BFGS, analytic gradient).  Below the
+jamming density the result has no overlaps; above it, a jammed packing with small overlaps
+whose contact network carries the first load step.
+
+Die compaction moves the top punch down from the packing height :math:`H_0` in load steps to
+the target relative density, then back.  Relative density is the particle volume over the die
+volume between the punches, :math:`\rho = V_p / (\pi R_\mathrm{die}^2 H)`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+from scipy.optimize import minimize
+from scipy.spatial import cKDTree
+
+from ._contacts import PAIR, PLANE, effective_radius, impinged_pairs
+from ._march import march
+from ._model import ContactLaw, CylindricalDie, Plane, Spheres
+
+__all__ = ["Packing", "die_compaction", "die_walls", "random_packing"]
+
+
+class Packing:
+    """Spheres in a cylindrical die between a bottom punch at z = 0 and a top punch at z = H.
+
+    Attributes
+    ----------
+    spheres : Spheres
+    die_radius : float
+        mm.
+    height : float
+        Distance between the punches, mm.
+    """
+
+    def __init__(self, spheres: Spheres, die_radius: float, height: float):
+        self.spheres = spheres
+        self.die_radius = float(die_radius)
+        self.height = float(height)
+
+    @property
+    def relative_density(self) -> float:
+        """Particle volume over die volume between the punches."""
+        return self.spheres.volume / (np.pi * self.die_radius**2 * self.height)
+
+
+def die_walls(die_radius: float, height: float) -> list:
+    """Bottom punch (z = 0), top punch (z = ``height``) and the die wall."""
+    return [
+        Plane(point=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), name="bottom_punch"),
+        Plane(point=(0.0, 0.0, height), normal=(0.0, 0.0, -1.0), name="punch"),
+        CylindricalDie(radius=die_radius, name="die"),
+    ]
+
+
+def _overlap_energy(flat, R, die_radius, height, tree_radius):
+    x = flat.reshape(-1, 3)
+    pairs = cKDTree(x).query_pairs(tree_radius, output_type="ndarray")
+    grad = np.zeros_like(x)
+    energy = 0.0
+    if pairs.size:
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = x[j] - x[i]
+        dist = np.linalg.norm(d, axis=1)
+        xi = np.maximum(R[i] + R[j] - dist, 0.0)
+        energy += 0.5 * np.sum(xi**2)
+        f = (xi / np.maximum(dist, 1e-12))[:, None] * d
+        np.add.at(grad, i, f)
+        np.add.at(grad, j, -f)
+    r = np.linalg.norm(x[:, :2], axis=1)
+    xi = np.maximum(R + r - die_radius, 0.0)
+    energy += 0.5 * np.sum(xi**2)
+    grad[:, :2] += (xi / np.maximum(r, 1e-12))[:, None] * x[:, :2]
+    for xi, sign in ((np.maximum(R - x[:, 2], 0.0), -1.0), (np.maximum(x[:, 2] + R - height, 0.0),
+                                                             1.0)):
+        energy += 0.5 * np.sum(xi**2)
+        grad[:, 2] += sign * xi
+    return energy, grad.ravel()
+
+
+def random_packing(
+    n: int,
+    *,
+    diameter_range_mm: tuple[float, float] = (0.106, 0.355),
+    density: float = 0.6,
+    aspect_ratio: float = 1.0,
+    E: float = 1.0e3,
+    nu: float = 0.3,
+    seed: int = 0,
+) -> Packing:
+    """Random polydisperse packing of ``n`` spheres in a cylindrical die.
+
+    Parameters
+    ----------
+    n : int
+        Number of spheres.
+    diameter_range_mm : (float, float)
+        Diameters are uniform in this range, mm (default the 106-355 µm sieve cut).
+    density : float
+        Relative density of the packing between the punches.
+    aspect_ratio : float
+        Height over die diameter.
+    E, nu : float
+        Elastic constants of all spheres (MPa, -); change ``packing.spheres.E`` for mixtures.
+    seed : int
+        Seed of :func:`numpy.random.default_rng`; the packing is a deterministic function of
+        the arguments.
+
+    Returns
+    -------
+    Packing
+    """
+    rng = np.random.default_rng(seed)
+    lo, hi = diameter_range_mm
+    R = 0.5 * rng.uniform(lo, hi, n)
+    volume = np.sum(4.0 / 3.0 * np.pi * R**3)
+    die_radius = (volume / (density * 2.0 * np.pi * aspect_ratio)) ** (1.0 / 3.0)
+    height = 2.0 * aspect_ratio * die_radius
+    r = (die_radius - R) * np.sqrt(rng.uniform(0.0, 1.0, n))
+    phi = rng.uniform(0.0, 2.0 * np.pi, n)
+    z = rng.uniform(R, height - R)
+    x0 = np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+    solution = minimize(
+        _overlap_energy,
+        x0.ravel(),
+        args=(R, die_radius, height, 2.0 * R.max()),
+        jac=True,
+        method="L-BFGS-B",
+        options={"maxiter": 20000, "gtol": 1e-12 * R.mean(), "ftol": 1e-15},
+    )
+    spheres = Spheres(solution.x.reshape(-1, 3), R, E, nu)
+    return Packing(spheres, die_radius, height)
+
+
+def _statistics(result, packing: Packing, walls, law: ContactLaw, height: float) -> dict:
+    c = result.contacts
+    P = result.force
+    loaded = P > 0
+    names = np.array(["" if w < 0 else walls[w].name for w in c.wall])
+    area = np.pi * packing.die_radius**2
+    spheres = Spheres(result.position, packing.spheres.radius, packing.spheres.E,
+                      packing.spheres.nu)
+    a = result.radius
+    if law.radius_correction:
+        a = effective_radius(a, P, c.gamma, c, spheres)
+    n_contacts = np.bincount(c.i[loaded], minlength=len(spheres)) + np.bincount(
+        c.j[loaded & (c.j >= 0)], minlength=len(spheres)
+    )
+    pair = loaded & (c.kind == PAIR)
+    return {
+        "height_mm": height,
+        "relative_density": spheres.volume / (area * height),
+        "punch_pressure_MPa": P[names == "punch"].sum() / area,
+        "bottom_pressure_MPa": P[names == "bottom_punch"].sum() / area,
+        "wall_pressure_MPa": P[names == "die"].sum() / (2.0 * np.pi * packing.die_radius * height),
+        "coordination": float(n_contacts.mean()),
+        "rattlers": int(np.sum(n_contacts == 0)),
+        "mean_force_N": P[pair].mean() if pair.any() else 0.0,
+        "max_force_N": P[loaded].max() if loaded.any() else 0.0,
+        "force_cv": P[pair].std() / P[pair].mean() if pair.any() else 0.0,
+        "residual": result.residual,
+        "impingements": impinged_pairs(a, P, c, spheres)[0].size,
+        "iterations": result.iterations,
+        "contacts": int(loaded.sum()),
+        "wall_contacts": int(np.sum(loaded & (c.kind != PAIR) & (c.kind != PLANE) | 0)),
+    }
+
+
+_UNITS = {
+    "height_mm": ("mm", "distance between the punches"),
+    "relative_density": ("1", "particle volume over die volume between the punches"),
+    "punch_pressure_MPa": ("MPa", "top punch force over die cross-section"),
+    "bottom_pressure_MPa": ("MPa", "bottom punch force over die cross-section"),
+    "wall_pressure_MPa": ("MPa", "die-wall normal force over wall area between the punches"),
+    "coordination": ("1", "mean number of loaded contacts per particle (walls included)"),
+    "rattlers": ("1", "particles without a loaded contact"),
+    "mean_force_N": ("N", "mean particle-particle contact force"),
+    "max_force_N": ("N", "largest contact force"),
+    "force_cv": ("1", "coefficient of variation of the particle-particle contact forces"),
+    "residual": ("1", "force residual relative to the mean contact force"),
+    "impingements": ("1", "impinged contact pairs (Eq. 2.37)"),
+    "iterations": ("1", "Newton iterations of the last sub-step"),
+    "contacts": ("1", "loaded contacts"),
+    "wall_contacts": ("1", "loaded particle-die contacts"),
+}
+
+
+def die_compaction(
+    packing: Packing,
+    law: ContactLaw,
+    *,
+    target_density: float = 0.85,
+    loading_steps: int = 20,
+    unloading_steps: int = 10,
+    tol: float = 1e-8,
+) -> xr.Dataset:
+    r"""Compact a packing with the top punch to ``target_density``, then unload.
+
+    Parameters
+    ----------
+    packing : Packing
+        Initial packing; the top punch starts at ``packing.height``.
+    law : ContactLaw
+    target_density : float
+        Relative density at the end of loading.
+    loading_steps, unloading_steps : int
+        Recorded steps (equal punch displacements); the solver sub-divides them as needed.
+        Unloading returns the punch to its start.
+    tol : float
+        Relative force residual required at every step.
+
+    Returns
+    -------
+    xarray.Dataset
+        Dimension ``step``; coordinates ``punch_displacement_mm`` and ``phase`` ("loading",
+        "unloading"); per-step variables of ``_UNITS`` (punch, bottom and wall pressure,
+        relative density, coordination, force statistics, residual, impingement count).
+        Steps the solver could not reach are ``nan``.
+    """
+    H0 = packing.height
+    area = np.pi * packing.die_radius**2
+    H_end = packing.spheres.volume / (area * target_density)
+    if H_end >= H0:
+        raise ValueError("target_density: must exceed the initial relative density "
+                         f"{packing.relative_density:.3f}")
+    s_end = H0 - H_end
+    s_load = np.linspace(0.0, s_end, loading_steps + 1)[1:]
+    s_unload = np.linspace(s_end, 0.0, unloading_steps + 1)[1:]
+    targets = np.r_[0.0, s_load, s_unload]
+
+    def walls_at(s):
+        return die_walls(packing.die_radius, H0 - s)
+
+    def predictor(x, s_old, s_new):
+        y = x.copy()
+        y[:, 2] *= (H0 - s_new) / (H0 - s_old)
+        return y
+
+    results = march(packing.spheres, walls_at, law, targets, tol=tol, predictor=predictor)
+    rows = []
+    for s, res in zip(targets, results, strict=True):
+        if res is None:
+            rows.append(None)
+        else:
+            rows.append(_statistics(res, packing, walls_at(s), law, H0 - s))
+    data = {}
+    for name, (units, long_name) in _UNITS.items():
+        values = np.array([np.nan if r is None else r[name] for r in rows], dtype=float)
+        data[name] = ("step", values, {"units": units, "long_name": long_name})
+    phase = np.array(["initial"] + ["loading"] * loading_steps + ["unloading"] * unloading_steps)
+    return xr.Dataset(
+        data,
+        coords={
+            "step": ("step", np.arange(targets.size), {"long_name": "load step"}),
+            "punch_displacement_mm": ("step", targets, {"units": "mm",
+                                      "long_name": "top punch displacement"}),
+            "phase": ("step", phase, {"long_name": "loading phase"}),
+        },
+        attrs={
+            "law": law.kind,
+            "terms": law.terms,
+            "radius_correction": int(law.radius_correction),
+            "particles": len(packing.spheres),
+            "die_radius_mm": packing.die_radius,
+            "initial_height_mm": H0,
+            "target_density": target_density,
+            "tolerance": tol,
+        },
+    )

@@ -1,0 +1,419 @@
+r"""Quasi-static equilibrium of one load step (thesis Ch. 1.2; Gonzalez & Cuitiño 2016).
+
+Unknowns are the particle centres :math:`\mathbf{x}` and, for the nonlocal law, the contact
+forces :math:`P_c`, which depend on each other through :math:`\gamma_\mathrm{NL}` (Eq. 2.17).
+The equations are the force balance of every particle and, for the nonlocal law, the contact
+law of every contact:
+
+.. math:: \mathbf{r}_k = -\sum_{c \ni k} P_c\,\mathbf{n}^k_c = \mathbf{0},\qquad
+          g_c = P_c - P_n\Big(\gamma_c(\mathbf{x})
+          + \sum_{o} \frac{P_o}{n^\mathrm{NL}(\theta_{co}(\mathbf{x}))}\Big) = 0
+
+(for Hertz :math:`P_c = P_1(\gamma_c)` is substituted and only :math:`\mathbf{r}` remains).
+They are solved by Newton's method with the analytic sparse Jacobian, a sparse LU solve, a
+trust region on the particle displacements and a backtracking line search on
+:math:`\|\mathbf{r}\|_2`.
+
+Rattlers and floppy modes (particles without contacts, or frictionless directions without
+stiffness) make the Jacobian singular.  A shift :math:`-\mu\mathbf{I}` of the position block
+(:math:`\mu = 10^{-9}` of the mean contact stiffness) regularises only the *step*: the residual
+that must vanish is unchanged, so the converged state is not biased; in a floppy direction the
+residual is zero and the step is zero.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.sparse.linalg import splu
+
+from ._contacts import (
+    CYLINDER,
+    PAIR,
+    Contacts,
+    compliance_and_slope,
+    detect_contacts,
+    evaluate_law,
+    triplets,
+)
+from ._model import ContactLaw, Spheres
+
+__all__ = ["StepResult", "relative_residual", "solve_step"]
+
+_REGULARISATION = 1e-9
+
+
+@dataclass
+class StepResult:
+    """Converged (or last) state of one load step.
+
+    Attributes
+    ----------
+    position : (N, 3) ndarray
+        Particle centres, mm.
+    contacts : Contacts
+        Candidate contacts at ``position``.
+    force : (C,) ndarray
+        Contact forces, N.
+    radius : (C,) ndarray
+        Reference contact radii *a*, mm.
+    gamma_eff : (C,) ndarray
+        :math:`\\gamma + \\gamma_\\mathrm{NL}`, mm.
+    residual : float
+        Relative residual, see :func:`relative_residual`.
+    iterations : int
+    converged : bool
+    """
+
+    position: NDArray
+    contacts: Contacts
+    force: NDArray
+    radius: NDArray
+    gamma_eff: NDArray
+    residual: float
+    iterations: int
+    converged: bool
+
+
+def _endpoints(contacts: Contacts):
+    """(contact, body, other body or -1, sign) for every particle end of every contact."""
+    c = np.arange(len(contacts))
+    pair = contacts.kind == PAIR
+    cp = c[pair]
+    ec = np.concatenate([c, cp])
+    ek = np.concatenate([contacts.i, contacts.j[pair]])
+    eo = np.concatenate([np.where(pair, contacts.j, -1), contacts.i[pair]])
+    es = np.concatenate([np.ones(c.size), -np.ones(cp.size)])
+    return ec, ek, eo, es
+
+
+def _blocks(rb, cb, B, shape):
+    """COO triplets of 3x3 blocks ``B[m]`` at block row ``rb[m]``, block column ``cb[m]``."""
+    a = np.arange(3)
+    rows = (3 * rb[:, None, None] + a[None, :, None]) + 0 * a[None, None, :]
+    cols = (3 * cb[:, None, None] + a[None, None, :]) + 0 * a[None, :, None]
+    return rows.ravel(), cols.ravel(), B.ravel()
+
+
+def _force_balance(
+    contacts: Contacts, P: NDArray, k_stiff: NDArray | None, n_bodies: int, geometric: bool = True
+):
+    """Residual of the force balance and its Jacobian blocks (positions; forces if nonlocal)."""
+    ec, ek, eo, es = _endpoints(contacts)
+    n = contacts.n[ec]
+    r = np.zeros((n_bodies, 3))
+    np.add.at(r, ek, -(P[ec] * es)[:, None] * n)
+    nn = n[:, :, None] * n[:, None, :]
+    kind = contacts.kind[ec]
+    d = contacts.d[ec]
+    eye = np.eye(3)
+    proj = np.where(kind[:, None, None] == CYLINDER, np.diag([1.0, 1.0, 0.0]), eye)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        geo = np.where(np.isfinite(d)[:, None, None], (P[ec] / d)[:, None, None] * (proj - nn), 0)
+    # -P dn^k/dx: +P(I-nn)/d on (k, k) and -P(I-nn)/d on (k, other) for a pair; the die
+    # normal turns the other way, -P(P2-nn)/rho on (k, k).
+    sign_kk = np.where(kind == CYLINDER, -1.0, 1.0)[:, None, None]
+    if not geometric:
+        geo = np.zeros_like(geo)
+    B_kk = sign_kk * geo
+    B_ko = -geo
+    if k_stiff is not None:
+        B_kk = B_kk - k_stiff[ec][:, None, None] * nn
+        B_ko = B_ko + k_stiff[ec][:, None, None] * nn
+    has_other = eo >= 0
+    rb = np.concatenate([ek, ek[has_other]])
+    cb = np.concatenate([ek, eo[has_other]])
+    B = np.concatenate([B_kk, B_ko[has_other]])
+    return r.ravel(), _blocks(rb, cb, B, None), (ec, ek, es, n)
+
+
+def _normal_derivative_terms(contacts: Contacts, t, v_c, v_o):
+    """Bodies and vectors of :math:`\\partial\\cos\\theta/\\partial\\mathbf{x}` for triplets ``t``.
+
+    ``v_c`` = :math:`n^k_o - \\cos\\theta\\,n^k_c` and ``v_o`` likewise with the roles swapped.
+    """
+    bodies, vectors, which = [], [], []
+    for cc, v in ((t.c, v_c), (t.o, v_o)):
+        kind = contacts.kind[cc]
+        d = contacts.d[cc]
+        other = np.where(contacts.i[cc] == t.k, contacts.j[cc], contacts.i[cc])
+        pair = kind == PAIR
+        cyl = kind == CYLINDER
+        with np.errstate(divide="ignore", invalid="ignore"):
+            w = v / d[:, None]
+        w_cyl = w.copy()
+        w_cyl[:, 2] = 0.0
+        idx = np.flatnonzero(pair)
+        bodies += [other[idx], t.k[idx]]
+        vectors += [w[idx], -w[idx]]
+        which += [idx, idx]
+        idx = np.flatnonzero(cyl)
+        bodies.append(t.k[idx])
+        vectors.append(w_cyl[idx])
+        which.append(idx)
+    return np.concatenate(which), np.concatenate(bodies), np.concatenate(vectors)
+
+
+def relative_residual(r_force: NDArray, r_law: NDArray | None, P: NDArray) -> float:
+    r"""Largest force residual relative to the mean contact force.
+
+    Parameters
+    ----------
+    r_force : (3N,) ndarray
+        Net force on every particle, N.
+    r_law : (C,) ndarray or None
+        Residual of the nonlocal contact law, N.
+    P : (C,) ndarray
+        Contact forces, N.
+
+    Returns
+    -------
+    float
+        :math:`\max(\|\mathbf{r}\|_\infty, \|g\|_\infty) / \bar P` with :math:`\bar P` the mean
+        of the positive contact forces; 0 without any force.
+    """
+    worst = np.max(np.abs(r_force), initial=0.0)
+    if r_law is not None:
+        worst = max(worst, np.max(np.abs(r_law), initial=0.0))
+    positive = P[P > 0]
+    if positive.size == 0:
+        return 0.0 if worst == 0.0 else np.inf
+    return float(worst / positive.mean())
+
+
+class _System:
+    """Residual and Jacobian of one load step at fixed walls."""
+
+    def __init__(self, spheres: Spheres, walls: list, law: ContactLaw, margin: float):
+        self.spheres = spheres
+        self.walls = walls
+        self.law = law
+        self.margin = margin
+        self.N = len(spheres)
+        self.pairs = None
+        self.anchor = None
+
+    def contacts(self, x: NDArray) -> Contacts:
+        moved = np.inf if self.anchor is None else np.max(np.abs(x - self.anchor), initial=0.0)
+        if self.pairs is None or moved > 0.5 * self.margin:
+            from ._contacts import _pairs
+
+            self.pairs = _pairs(Spheres(x, self.spheres.radius, 1.0, 0.0), self.margin)
+            self.anchor = x.copy()
+        s = self.spheres
+        s.position = x
+        return detect_contacts(s, self.walls, self.law.terms, self.margin, self.pairs)
+
+    def evaluate(
+        self,
+        x: NDArray,
+        P: NDArray | None,
+        contacts: Contacts,
+        jacobian: bool,
+        geometric: bool = True,
+    ):
+        """Residual, Jacobian, forces, radii, gamma_eff for positions ``x`` and forces ``P``.
+
+        ``geometric=False`` leaves out the terms of the Jacobian from turning normals (the
+        geometric stiffness), which keeps the Hertz stiffness positive semi-definite.
+        """
+        N3 = 3 * self.N
+        if not self.law.nonlocal_:
+            a, Pn, k = evaluate_law(contacts.gamma, contacts)
+            r, (rows, cols, vals), _ = _force_balance(contacts, Pn, k, self.N, geometric)
+            out = {"r": r, "r_law": None, "P": Pn, "a": a, "gamma_eff": contacts.gamma}
+            if jacobian:
+                J = sp.coo_matrix((vals, (rows, cols)), shape=(N3, N3)).tocsc()
+                out["J"] = J
+                out["k"] = k
+            return out
+        C = len(contacts)
+        s = self.spheres
+        t = triplets(contacts)
+        E, nu, R = s.E[t.k], s.nu[t.k], s.radius[t.k]
+        comp, slope = compliance_and_slope(t.cos_theta, E, nu, R)
+        gamma_nl = np.bincount(t.c, comp * P[t.o], minlength=C)
+        gamma_eff = contacts.gamma + gamma_nl
+        a, Pn, k = evaluate_law(gamma_eff, contacts)
+        r_x, (rows, cols, vals), (ec, ek, es, n) = _force_balance(
+            contacts, P, None, self.N, geometric
+        )
+        g = P - Pn
+        out = {"r": np.concatenate([r_x, g]), "r_law": g, "P": P, "a": a, "gamma_eff": gamma_eff}
+        if not jacobian:
+            return out
+        out["k"] = k
+        # dr_x/dP: column c holds -s n at the rows of particle k
+        rows_xp = (3 * ek[:, None] + np.arange(3)).ravel()
+        cols_xp = np.repeat(N3 + ec, 3)
+        vals_xp = (-(es[:, None]) * n).ravel()
+        # dg/dP = I - k_c / n_NL(c, o)
+        rows_pp = np.concatenate([np.arange(C), t.c]) + N3
+        cols_pp = np.concatenate([np.arange(C), t.o]) + N3
+        vals_pp = np.concatenate([np.ones(C), -k[t.c] * comp])
+        # dg/dx: -k_c [d gamma_c/dx + sum_o P_o d(1/n_NL)/dcos * dcos/dx]
+        rows_g = np.repeat(N3 + ec, 3)
+        cols_g = (3 * ek[:, None] + np.arange(3)).ravel()
+        vals_g = (-(k[ec] * es)[:, None] * n).ravel()
+        nc = contacts.n[t.c] * t.sc[:, None]
+        no = contacts.n[t.o] * t.so[:, None]
+        q = t.cos_theta[:, None]
+        which, bodies, vecs = _normal_derivative_terms(contacts, t, no - q * nc, nc - q * no)
+        scale = -k[t.c[which]] * P[t.o[which]] * slope[which] * float(geometric)
+        rows_n = np.repeat(N3 + t.c[which], 3)
+        cols_n = (3 * bodies[:, None] + np.arange(3)).ravel()
+        vals_n = (scale[:, None] * vecs).ravel()
+        n_unknowns = N3 + C
+        J = sp.coo_matrix(
+            (
+                np.concatenate([vals, vals_xp, vals_pp, vals_g, vals_n]),
+                (
+                    np.concatenate([rows, rows_xp, rows_pp, rows_g, rows_n]),
+                    np.concatenate([cols, cols_xp, cols_pp, cols_g, cols_n]),
+                ),
+            ),
+            shape=(n_unknowns, n_unknowns),
+        ).tocsc()
+        out["J"] = J
+        return out
+
+
+def _merit(out: dict, contacts: Contacts, energy: bool) -> float:
+    """Elastic energy :math:`\sum \tfrac25 P\gamma` (Hertz) or the residual norm."""
+    if energy:
+        return float(0.4 * np.sum(out["P"] * np.maximum(contacts.gamma, 0.0)))
+    return float(np.linalg.norm(out["r"]))
+
+
+def _carry_forces(previous: Contacts | None, P_previous: NDArray | None, contacts: Contacts):
+    """Forces of ``previous`` mapped onto ``contacts`` by contact key (0 for new contacts)."""
+    P = np.zeros(len(contacts))
+    if previous is None or P_previous is None or len(previous) == 0:
+        return P
+    old = previous.key
+    order = np.argsort(old)
+    new = contacts.key
+    pos = np.clip(np.searchsorted(old, new, sorter=order), 0, old.size - 1)
+    hit = old[order[pos]] == new
+    P[hit] = P_previous[order[pos[hit]]]
+    return P
+
+
+def solve_step(
+    spheres: Spheres,
+    walls: list,
+    law: ContactLaw,
+    *,
+    tol: float = 1e-8,
+    max_iter: int = 60,
+    previous: StepResult | None = None,
+    trust_radius: float | None = None,
+    margin: float | None = None,
+) -> StepResult:
+    """Solve the force balance of one load step from the current particle positions.
+
+    Parameters
+    ----------
+    spheres : Spheres
+        Particles; ``position`` is the start of the iteration (it is not modified).
+    walls : list of Plane or CylindricalDie
+        Walls at their positions of this step.
+    law : ContactLaw
+    tol : float
+        Required relative residual (:func:`relative_residual`).
+    max_iter : int
+        Newton iterations before the step is declared failed.
+    previous : StepResult, optional
+        Converged previous step; its forces start the nonlocal iteration.
+    trust_radius : float, optional
+        Largest displacement of a particle in one iteration, mm; default a quarter of the
+        smallest radius.
+    margin : float, optional
+        Candidate-contact gap, mm; default half the smallest radius.
+
+    Returns
+    -------
+    StepResult
+        ``converged`` tells whether ``tol`` was met.
+    """
+    R_min = float(spheres.radius.min())
+    margin = 0.5 * R_min if margin is None else margin
+    rho_max = 0.25 * R_min if trust_radius is None else trust_radius
+    rho = rho_max
+    work = Spheres(spheres.position.copy(), spheres.radius, spheres.E, spheres.nu)
+    system = _System(work, walls, law, margin)
+    N3 = 3 * len(spheres)
+    x = spheres.position.copy()
+    contacts = system.contacts(x)
+    P = None
+    if law.nonlocal_:
+        if previous is not None:
+            P = _carry_forces(previous.contacts, previous.force, contacts)
+        else:
+            P = evaluate_law(contacts.gamma, contacts)[1]
+    # Hertz is the gradient of the elastic energy; its decrease is the merit of the line search
+    # (Armijo on -r.step), otherwise the norm of the residual.
+    energy = (not law.nonlocal_) and law.terms == 1
+    out = system.evaluate(x, P, contacts, True)
+    res = relative_residual(out["r"][:N3], out["r_law"], out["P"])
+    iterations = 0
+    while res > tol and iterations < max_iter:
+        iterations += 1
+        merit = _merit(out, contacts, energy)
+        norm = np.linalg.norm(out["r"])
+        accepted = False
+        # full Newton, then the positive semi-definite material stiffness; for Hertz a last
+        # try with the residual norm once the energy decrease is below round-off
+        tries = ((True, True), (False, True), (True, False)) if energy else ((True, False),
+                                                                             (False, False))
+        for geometric, by_energy in tries:
+            J = out["J"] if geometric else system.evaluate(x, P, contacts, True, False)["J"]
+            active = out["k"][out["k"] > 0]
+            mu = _REGULARISATION * (active.mean() if active.size else float(work.E.mean() * R_min))
+            shift = sp.diags(np.r_[np.full(N3, -mu), np.zeros(J.shape[0] - N3)], format="csc")
+            try:
+                step = splu((J + shift).tocsc()).solve(-out["r"])
+            except RuntimeError:
+                continue
+            if not np.all(np.isfinite(step)):
+                continue
+            longest = np.max(np.linalg.norm(step[:N3].reshape(-1, 3), axis=1), initial=0.0)
+            if longest > rho:
+                step = step * (rho / longest)
+            alpha = 1.0
+            for _ in range(10):
+                x_try = x + alpha * step[:N3].reshape(-1, 3)
+                c_try = system.contacts(x_try)
+                P_try = None
+                if law.nonlocal_:
+                    P_try = _carry_forces(contacts, P + alpha * step[N3:], c_try)
+                trial = system.evaluate(x_try, P_try, c_try, False)
+                norm_down = np.linalg.norm(trial["r"]) < (1.0 - 1e-4 * alpha) * norm
+                energy_down = energy and _merit(trial, c_try, True) < merit - 1e-4 * alpha * float(
+                    out["r"] @ step[:N3]
+                )
+                if energy_down if by_energy else norm_down:
+                    accepted = True
+                    break
+                alpha *= 0.5
+            if accepted:
+                break
+        if not accepted:
+            break
+        rho = min(rho_max, 2.0 * rho) if alpha == 1.0 else max(0.5 * rho, 1e-6 * rho_max)
+        x, contacts, P = x_try, c_try, P_try
+        out = system.evaluate(x, P, contacts, True)
+        res = relative_residual(out["r"][:N3], out["r_law"], out["P"])
+    return StepResult(
+        position=x,
+        contacts=contacts,
+        force=out["P"],
+        radius=out["a"],
+        gamma_eff=out["gamma_eff"],
+        residual=res,
+        iterations=iterations,
+        converged=bool(res <= tol),
+    )

@@ -1,0 +1,193 @@
+# Micro-CT (Ch. 4.5-4.6): per scan mask -> thresholds -> segmentation -> tessellation;
+# per specimen the comparison of its scans. Settings: config["ct"] (see the issue-3 report).
+import re
+
+from pipeline.workflow import compax
+
+CT = config.get("ct", {})
+CT_PRE = CT.get("preprocess", {})
+CT_TESS = CT.get("tessellation", {})
+CT_CMP = CT.get("comparison", {})
+CT_PHANTOMS = CT.get("phantoms", {})
+CT_STATES = CT.get(
+    "state_order", ["virgin_before", "virgin_after", "aged_before", "aged_after"]
+)
+_SPECIMEN_COLUMN = "specimen_id" if "specimen_id" in SCANS.columns else "specimen"
+CT_SPECIMENS = sorted(set(SCANS[_SPECIMEN_COLUMN])) if len(SCANS) else []
+
+
+def _ct_ids(ids):
+    return "|".join(re.escape(str(i)) for i in ids) if len(ids) else "$^"
+
+
+def _ct_scans_of(specimen):
+    """Scans of a specimen in the order of config ct.state_order (then by scan id)."""
+    rows = SCANS[SCANS[_SPECIMEN_COLUMN] == specimen]
+    rank = {s: k for k, s in enumerate(CT_STATES)}
+    return sorted(rows.index, key=lambda s: (rank.get(rows.loc[s, "state"], 99), s))
+
+
+def _ct_segment_args(scan):
+    """ct-segment options of a scan: stack settings, preprocessing and targets."""
+    row = SCANS.loc[scan]
+    args = ["--drop-top", CT.get("drop_top", 68), "--drop-bottom", CT.get("drop_bottom", 70),
+            "--method", CT.get("method", "unsmoothed-al"),
+            "--smoothing-sigma-vox", CT_PRE.get("smoothing_sigma_vox", 1.0)]
+    if row.get("voxel_size_um") == row.get("voxel_size_um"):  # not NaN
+        args += ["--voxel-size-um", row["voxel_size_um"]]
+    if not CT_PRE.get("ring_removal", True):
+        args.append("--no-ring-removal")
+    if not CT_PRE.get("cupping_correction", True):
+        args.append("--no-cupping-correction")
+    specimen = SPECIMENS.loc[row[_SPECIMEN_COLUMN]]
+    weight = specimen.get("weight_g")
+    if CT.get("targets", "mass_balance") == "truth" or weight != weight or weight is None:
+        # Phantoms: the ground-truth fractions written by ct-phantom beside the slices.
+        args += ["--targets-json", f"{row['path']}/{scan}_truth.json"]
+    else:
+        args += ["--formulations", config["formulations"],
+                 "--formulation", specimen["formulation"],
+                 "--weight-g", weight, "--height-mm", specimen["height_mm"]]
+    return args
+
+
+rule ct_phantom:
+    output:
+        directory("{path}"),
+    log:
+        f"{RESULTS}/logs/ct/phantoms/{{path}}.log",
+    wildcard_constraints:
+        path=_ct_ids([SCANS.loc[s, "path"] for s in CT_PHANTOMS if s in SCANS.index]),
+    params:
+        scan=lambda wc: SCANS.index[SCANS["path"] == wc.path][0],
+        options=lambda wc: CT_PHANTOMS[SCANS.index[SCANS["path"] == wc.path][0]],
+    run:
+        o = params.options
+        compax(["ct-phantom", "--out-dir", output[0], "--name", params.scan,
+                "--shape", *o.get("shape", [48, 128, 128]),
+                "--voxel-size-um", o.get("voxel_size_um", 10.0),
+                "--diameter-mm", o.get("diameter_mm", 1.1),
+                "--formulations", config["formulations"],
+                "--formulation", SPECIMENS.loc[SCANS.loc[params.scan, _SPECIMEN_COLUMN],
+                                               "formulation"],
+                "--porosity", o.get("porosity", 0.09),
+                "--sucrose-size-um", *o.get("sucrose_size_um", [106.0, 355.0]),
+                "--core-enrichment", o.get("core_enrichment", 0.0),
+                "--seed", o.get("seed", 0), "--noise-seed", o.get("noise_seed", 0)], log[0])
+
+
+rule ct_segment:
+    input:
+        stack=lambda wc: SCANS.loc[wc.scan, "path"],
+        sheets=CONFIG_FILES,
+    output:
+        labels=f"{RESULTS}/ct/{{scan}}/labels.tif",
+        summary=f"{RESULTS}/ct/{{scan}}/segmentation.json",
+        thresholds=report(
+            f"{RESULTS}/ct/{{scan}}/thresholds.csv",
+            caption="captions/ct_thresholds.rst",
+            category="Micro-CT",
+            labels={"scan": "{scan}", "figure": "thresholds (Table 4.7)"},
+        ),
+        histogram=report(
+            f"{RESULTS}/ct/{{scan}}/histogram.png",
+            caption="captions/ct_histogram.rst",
+            category="Micro-CT",
+            labels={"scan": "{scan}", "figure": "VOI histogram (Fig. 4.17)"},
+        ),
+        axial=report(
+            f"{RESULTS}/ct/{{scan}}/axial.png",
+            caption="captions/ct_slices.rst",
+            category="Micro-CT",
+            labels={"scan": "{scan}", "figure": "central section (Figs 4.21-4.22)"},
+        ),
+        transverse=report(
+            f"{RESULTS}/ct/{{scan}}/transverse.png",
+            caption="captions/ct_slices.rst",
+            category="Micro-CT",
+            labels={"scan": "{scan}", "figure": "transverse slices"},
+        ),
+    log:
+        f"{RESULTS}/logs/ct/{{scan}}_segment.log",
+    wildcard_constraints:
+        scan=_ct_ids(SCANS.index),
+    params:
+        options=lambda wc: _ct_segment_args(wc.scan),
+    threads: 2
+    resources:
+        mem_mb=2500,
+    run:
+        compax(["ct-segment", input.stack, *params.options,
+                "--labels", output.labels, "--thresholds", output.thresholds,
+                "--summary", output.summary, "--histogram-png", output.histogram,
+                "--axial-png", output.axial, "--transverse-png", output.transverse], log[0])
+
+
+rule ct_tessellate:
+    input:
+        labels=f"{RESULTS}/ct/{{scan}}/labels.tif",
+        summary=f"{RESULTS}/ct/{{scan}}/segmentation.json",
+    output:
+        tessellation=f"{RESULTS}/ct/{{scan}}/tessellation.nc",
+        profiles=f"{RESULTS}/ct/{{scan}}/profiles.csv",
+    log:
+        f"{RESULTS}/logs/ct/{{scan}}_tessellate.log",
+    wildcard_constraints:
+        scan=_ct_ids(SCANS.index),
+    params:
+        geometry=[
+            "--n-discs", CT_TESS.get("n_discs", 3),
+            "--n-sectors", CT_TESS.get("n_sectors", 20),
+            "--ring-width-mm", CT_TESS.get("ring_width_mm", 0.6),
+            "--r-max-mm", CT_TESS.get("r_max_mm", 12.0),
+        ],
+    threads: 2
+    run:
+        compax(["ct-tessellate", input.labels, "--summary", input.summary, *params.geometry,
+                "--out", output.tessellation, "--profiles-csv", output.profiles], log[0])
+
+
+rule ct_compare:
+    input:
+        tessellations=lambda wc: [
+            f"{RESULTS}/ct/{s}/tessellation.nc" for s in _ct_scans_of(wc.specimen)
+        ],
+    output:
+        profiles=report(
+            f"{RESULTS}/ct/specimens/{{specimen}}/profiles.csv",
+            caption="captions/ct_profiles.rst",
+            category="Micro-CT",
+            labels={"specimen": "{specimen}", "figure": "radial profiles"},
+        ),
+        differences=report(
+            f"{RESULTS}/ct/specimens/{{specimen}}/differences.csv",
+            caption="captions/ct_differences.rst",
+            category="Micro-CT",
+            labels={"specimen": "{specimen}", "figure": "changes between scans"},
+        ),
+        figures=report(
+            directory(f"{RESULTS}/ct/specimens/{{specimen}}/figures"),
+            patterns=["{phase}.png"],
+            caption="captions/ct_profiles.rst",
+            category="Micro-CT",
+            labels={"specimen": "{specimen}", "figure": "{phase} (Figs 4.23-4.33)"},
+        ),
+    log:
+        f"{RESULTS}/logs/ct/{{specimen}}_compare.log",
+    wildcard_constraints:
+        specimen=_ct_ids(CT_SPECIMENS),
+    params:
+        names=lambda wc: [SCANS.loc[s, "state"] for s in _ct_scans_of(wc.specimen)],
+        n_boot=CT_CMP.get("n_boot", 2000),
+        alpha=CT_CMP.get("alpha", 0.05),
+    run:
+        compax(["ct-compare", *input.tessellations, "--names", *params.names,
+                "--n-boot", params.n_boot, "--alpha", params.alpha,
+                "--profiles-csv", output.profiles, "--differences-csv", output.differences,
+                "--figure-dir", output.figures], log[0])
+
+
+rule ct_all:
+    input:
+        expand(f"{RESULTS}/ct/specimens/{{specimen}}/differences.csv", specimen=CT_SPECIMENS),
+        expand(f"{RESULTS}/ct/{{scan}}/thresholds.csv", scan=SCANS.index),

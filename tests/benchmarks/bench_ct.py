@@ -1,0 +1,186 @@
+"""Micro-CT benchmark: a full-size synthetic stack end to end, and a naive comparison.
+
+Run ``python tests/benchmarks/bench_ct.py`` (``make bench``). Options:
+
+``--slices 954 --size 2570``  the streamed stack (default: the thesis's analysed stack,
+                              2570 × 2570 × 954 uint8 at 10 µm, 6.3 Gvox);
+``--naive-gvox 1.0``          size of the naive comparison stack (0 to skip it);
+``--workdir DIR``             where the stacks are written (needs ~8 GB for the default).
+
+Each pipeline runs in its own child process so that its peak resident memory
+(``ru_maxrss``) is its own. Prints stage times, throughput and peak memory, then the
+ratios against the naive in-memory pipeline (whole volume, scipy.ndimage +
+scikit-image) on the same ≈1 Gvox stack.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import resource
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+TARGETS = {"porosity": 0.0934, "binder": 0.2248, "sucrose": 0.6176, "aluminium": 0.0642}
+GEOMETRY = {"n_discs": 3, "n_sectors": 20, "ring_width_mm": 0.6, "r_max_mm": 12.0}
+
+
+def write_stack(path: Path, n_slices: int, size: int, voxel_um: float = 10.0) -> Path:
+    """A full-size synthetic 8-bit stack: a phantom block tiled over a 25.7 mm cylinder.
+
+    The 128³ phantom block (grains, aluminium, pores, blur, noise) is tiled periodically
+    with per-slab shifts; cupping and the air outside are added per slice. Written as an
+    uncompressed multi-page TIFF (memory-mappable), slab by slab.
+    """
+    import tifffile
+
+    from pipeline.synthetic.phantom import PhantomSpec, phantom_image, phantom_labels
+
+    block_spec = PhantomSpec(shape=(128, 160, 160), diameter_mm=3.0, cupping=0.0,
+                             ring_amplitude=0.0, seed=11)
+    block = phantom_image(phantom_labels(block_spec), block_spec, 5)[:, 16:144, 16:144]
+    block = block.astype(np.int16)
+    yy, xx = np.mgrid[0:size, 0:size].astype(np.float32)
+    c = (size - 1) / 2
+    r = np.hypot(yy - c, xx - c)
+    radius = 12.85e3 / voxel_um
+    inside = r < radius
+    cup = (-10.0 * np.clip(1 - (r / radius) ** 2, 0, None)).astype(np.int16)
+    reps = -(-size // 128)
+    with tifffile.TiffWriter(path, bigtiff=True) as tif:
+        for z in range(n_slices):
+            tile = np.roll(block[z % 128], shift=(z // 128) * 37, axis=(0, 1))
+            plane = np.tile(tile, (reps, reps))[:size, :size] + cup
+            plane = np.where(inside, plane, 8 + (z * 7 + yy.astype(np.int16)) % 5)
+            tif.write(np.clip(plane, 0, 255).astype(np.uint8), contiguous=True,
+                      metadata=None)
+    return path
+
+
+def _streamed(path: str, out_dir: str, queue) -> None:
+    from pipeline.ct import PreprocessSettings, scan_histogram, scan_thresholds
+    from pipeline.ct import segment_scan, survey_scan
+    from pipeline.ct._pictures import save_slices_png
+    from pipeline.io.ct_stack import open_stack
+
+    times = {}
+    t = time.perf_counter()
+    stack = open_stack(path, voxel_size_um=10.0)
+    times["ingest"] = time.perf_counter() - t
+    settings = PreprocessSettings()
+    t = time.perf_counter()
+    survey = survey_scan(stack, settings)
+    times["mask+survey"] = time.perf_counter() - t
+    t = time.perf_counter()
+    hist = scan_histogram(stack, survey, settings)
+    times["preprocess+histogram"] = time.perf_counter() - t
+    t = time.perf_counter()
+    thresholds = scan_thresholds(hist, TARGETS)
+    times["thresholds"] = time.perf_counter() - t
+    t = time.perf_counter()
+    geometry = GEOMETRY if stack.shape[1] * stack.voxel_size_mm > 24.5 else None
+    seg = segment_scan(stack, survey, settings, thresholds,
+                       labels_path=Path(out_dir) / "labels.tif", tessellation=geometry)
+    times["segmentation+tessellation"] = time.perf_counter() - t
+    t = time.perf_counter()
+    save_slices_png(Path(out_dir) / "axial.png", [seg.axial_labels], ["axial"],
+                    stack.voxel_size_mm)
+    times["pictures"] = time.perf_counter() - t
+    error = max(abs(seg.achieved[p] - v) for p, v in
+                zip(seg.achieved, TARGETS.values(), strict=True))
+    queue.put({"times": times, "n_voxels": stack.n_voxels, "max_fraction_error": error,
+               "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024})
+
+
+def _naive(path: str, queue) -> None:
+    """Whole-volume pipeline as a notebook would write it (scipy.ndimage, scikit-image)."""
+    import tifffile
+    from scipy import ndimage
+    from skimage.filters import threshold_otsu
+
+    times = {}
+    t = time.perf_counter()
+    volume = tifffile.imread(path).astype(np.float32)
+    times["ingest"] = time.perf_counter() - t
+    t = time.perf_counter()
+    threshold = threshold_otsu(volume[:, ::4, ::4])
+    mask = ndimage.binary_fill_holes(ndimage.uniform_filter(volume, 3) > threshold)
+    times["mask"] = time.perf_counter() - t
+    t = time.perf_counter()
+    smoothed = ndimage.gaussian_filter(volume, 1.0)
+    times["smoothing"] = time.perf_counter() - t
+    t = time.perf_counter()
+    inside = smoothed[mask]
+    cumulative = np.cumsum(list(TARGETS.values()))[:-1]
+    bounds = np.quantile(inside, cumulative)
+    labels = np.where(mask, np.digitize(smoothed, bounds) + 1, 0).astype(np.uint8)
+    times["thresholds+segmentation"] = time.perf_counter() - t
+    queue.put({"times": times, "n_voxels": volume.size, "labels_sum": int(labels.sum()),
+               "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024})
+
+
+def _in_child(target, *args) -> dict:
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    process = ctx.Process(target=target, args=(*args, queue))
+    process.start()
+    result = queue.get()
+    process.join()
+    return result
+
+
+def _print(name: str, result: dict) -> float:
+    total = sum(result["times"].values())
+    rate = result["n_voxels"] / total / 1e6
+    print(f"\n{name}: {result['n_voxels'] / 1e9:.2f} Gvox in {total:.1f} s = {rate:.1f} Mvox/s,"
+          f" peak RSS {result['peak_rss_mb']:.0f} MB")
+    for stage, seconds in result["times"].items():
+        print(f"  {stage:28s} {seconds:8.1f} s")
+    if "max_fraction_error" in result:
+        print(f"  max |achieved - target| fraction: {result['max_fraction_error']:.2e}")
+    return total
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--slices", type=int, default=954)
+    parser.add_argument("--size", type=int, default=2570)
+    parser.add_argument("--naive-gvox", type=float, default=1.0)
+    parser.add_argument("--workdir")
+    args = parser.parse_args(argv)
+    work = Path(args.workdir or tempfile.mkdtemp(prefix="compax-bench-"))
+    work.mkdir(parents=True, exist_ok=True)
+    try:
+        t = time.perf_counter()
+        full = write_stack(work / "full.tif", args.slices, args.size)
+        print(f"wrote {args.size}x{args.size}x{args.slices} stack in "
+              f"{time.perf_counter() - t:.0f} s")
+        (work / "out").mkdir(exist_ok=True)
+        streamed = _in_child(_streamed, str(full), str(work / "out"))
+        _print("streamed (full size)", streamed)
+        full.unlink()
+        report = {"streamed_full": streamed}
+        if args.naive_gvox > 0:
+            side = int(round((args.naive_gvox * 1e9 / args.slices) ** 0.5))
+            small = write_stack(work / "naive.tif", args.slices, side)
+            s = _in_child(_streamed, str(small), str(work / "out"))
+            n = _in_child(_naive, str(small))
+            ts, tn = _print(f"streamed ({side}x{side}x{args.slices})", s), _print("naive", n)
+            print(f"\nratio naive/streamed: time {tn / ts:.2f}x, peak memory "
+                  f"{n['peak_rss_mb'] / s['peak_rss_mb']:.2f}x")
+            report.update({"streamed_1gvox": s, "naive_1gvox": n})
+        print(json.dumps(report, indent=1, default=float))
+    finally:
+        if not args.workdir:
+            shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,209 @@
+"""The ct-* sub-commands end to end on a small phantom, and their error handling."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import tifffile
+import xarray as xr
+
+from pipeline import InputError
+from pipeline.ct._cli import register
+
+
+def _run(argv):
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args([str(a) for a in argv])
+    return args.func(args)
+
+
+def _segment(tmp_path, scan, name, extra=()):
+    out = tmp_path / name
+    _run(
+        [
+            "ct-segment",
+            scan,
+            "--drop-top",
+            1,
+            "--drop-bottom",
+            1,
+            *extra,
+            "--labels",
+            out / "labels.tif",
+            "--thresholds",
+            out / "thresholds.csv",
+            "--summary",
+            out / "summary.json",
+            "--histogram-png",
+            out / "histogram.png",
+            "--axial-png",
+            out / "axial.png",
+            "--transverse-png",
+            out / "transverse.png",
+        ]
+    )
+    return out
+
+
+@pytest.fixture(scope="module")
+def workflow(tmp_path_factory):
+    root = tmp_path_factory.mktemp("cli")
+    common = [
+        "--shape",
+        26,
+        100,
+        100,
+        "--diameter-mm",
+        0.85,
+        "--sucrose-size-um",
+        40,
+        90,
+        "--formulations",
+        "config/formulations.yaml",
+        "--formulation",
+        "85-15",
+    ]
+    _run(["ct-phantom", "--out-dir", root / "A", "--name", "A", *common])
+    _run(["ct-phantom", "--out-dir", root / "B", "--name", "B", "--noise-seed", 4, *common])
+    outs = {}
+    for name in "AB":
+        truth = json.loads((root / name / f"{name}_truth.json").read_text())
+        out = _segment(
+            root,
+            root / name,
+            f"seg{name}",
+            [
+                "--formulations",
+                "config/formulations.yaml",
+                "--formulation",
+                "85-15",
+                "--weight-g",
+                truth["weight_g"],
+                "--height-mm",
+                truth["height_mm"],
+            ],
+        )
+        _run(
+            [
+                "ct-tessellate",
+                out / "labels.tif",
+                "--summary",
+                out / "summary.json",
+                "--n-sectors",
+                10,
+                "--ring-width-mm",
+                0.05,
+                "--r-max-mm",
+                0.4,
+                "--out",
+                out / "tess.nc",
+                "--profiles-csv",
+                out / "profiles.csv",
+            ]
+        )
+        outs[name] = out
+    _run(
+        [
+            "ct-compare",
+            outs["A"] / "tess.nc",
+            outs["B"] / "tess.nc",
+            "--names",
+            "A",
+            "B",
+            "--n-boot",
+            200,
+            "--profiles-csv",
+            root / "profiles.csv",
+            "--differences-csv",
+            root / "differences.csv",
+            "--figure-dir",
+            root / "figures",
+        ]
+    )
+    return root, outs
+
+
+def test_segment_outputs(workflow):
+    _, outs = workflow
+    out = outs["A"]
+    summary = json.loads((out / "summary.json").read_text())
+    # Mass-balance targets (weight, V = V_VOI h / h_VOI) matched to <= 0.01 %.
+    assert summary["max_abs_fraction_error"] <= 1e-4
+    assert summary["provenance"]["config"]["targets"]["source"] == "mass_balance"
+    table = pd.read_csv(out / "thresholds.csv", comment="#")
+    assert list(table["phase"]) == ["pore", "binder", "sucrose", "aluminium"]
+    assert (table["achieved_fraction"] - table["target_fraction"]).abs().max() <= 1e-4
+    labels = tifffile.imread(out / "labels.tif")
+    assert labels.shape == (24, 100, 100) and labels.max() == 4
+    with tifffile.TiffFile(out / "labels.tif") as tif:
+        assert "provenance" in tif.pages[0].description
+    for png in ("histogram.png", "axial.png", "transverse.png"):
+        assert (out / png).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_tessellation_and_comparison_outputs(workflow):
+    root, outs = workflow
+    with xr.open_dataset(outs["A"] / "tess.nc") as ds:
+        assert ds["volume_fraction"].shape == (4, 3, 10, 8)
+        assert "provenance" in ds.attrs
+    diff = pd.read_csv(root / "differences.csv", comment="#")
+    # Two scans of the same specimen with new noise: no significant change.
+    assert not diff["significant"].any()
+    assert sorted(p.name for p in (root / "figures").iterdir()) == [
+        "aluminium.png",
+        "binder.png",
+        "pore.png",
+        "sucrose.png",
+    ]
+
+
+def test_reruns_are_byte_identical(workflow, tmp_path):
+    root, outs = workflow
+    again = _segment(
+        tmp_path, root / "A", "again", ["--targets-json", root / "A" / "A_truth.json"]
+    )
+    first = _segment(
+        tmp_path, root / "A", "first", ["--targets-json", root / "A" / "A_truth.json"]
+    )
+    for name in ("labels.tif", "thresholds.csv", "summary.json", "axial.png"):
+        assert (again / name).read_bytes() == (first / name).read_bytes()
+
+
+def test_bad_input_is_an_input_error(workflow, tmp_path):
+    root, _ = workflow
+    with pytest.raises(InputError, match="targets"):
+        _segment(tmp_path, root / "A", "x", [])
+    tifffile.imwrite(tmp_path / "air.tif", np.zeros((6, 40, 40), np.uint8))
+    with pytest.raises(InputError):
+        _segment(
+            tmp_path,
+            tmp_path / "air.tif",
+            "y",
+            ["--voxel-size-um", 10, "--targets-json", root / "A" / "A_truth.json"],
+        )
+    assert not (tmp_path / "y" / "labels.tif").exists()
+
+
+def test_main_turns_input_errors_into_exit_code_2(tmp_path, capsys, monkeypatch):
+    from pipeline import cli
+
+    monkeypatch.setattr(cli, "_COMMAND_MODULES", ("pipeline.ct._cli",))
+    code = cli.main(
+        [
+            "ct-tessellate",
+            str(tmp_path / "missing.tif"),
+            "--voxel-size-um",
+            "10",
+            "--out",
+            str(tmp_path / "t.nc"),
+            "--profiles-csv",
+            str(tmp_path / "p.csv"),
+        ]
+    )
+    assert code == 2
+    assert "not found" in capsys.readouterr().err
