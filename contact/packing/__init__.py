@@ -7,6 +7,7 @@ analytic sparse Jacobian.
 """
 
 from ._contacts import Contacts, detect_contacts, effective_radius, impinged_pairs
+from ._die import Packing, die_compaction, die_walls, random_packing
 from ._march import march
 from ._model import ContactLaw, CylindricalDie, Plane, Spheres
 from ._single import CONFIGURATIONS, single_particle, single_particle_walls
@@ -17,13 +18,17 @@ __all__ = [
     "ContactLaw",
     "Contacts",
     "CylindricalDie",
+    "Packing",
     "Plane",
     "Spheres",
     "StepResult",
     "detect_contacts",
+    "die_compaction",
+    "die_walls",
     "effective_radius",
     "impinged_pairs",
     "march",
+    "random_packing",
     "relative_residual",
     "single_particle",
     "single_particle_walls",

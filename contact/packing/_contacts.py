@@ -44,7 +44,7 @@ PLANE, CYLINDER, PAIR = 0, 1, 2
 
 @dataclass
 class Contacts:
-    """Candidate contacts of one configuration (see the module docstring for the conventions).
+    r"""Candidate contacts of one configuration (see the module docstring for the conventions).
 
     Attributes
     ----------
@@ -138,8 +138,9 @@ def detect_contacts(
             kind = CYLINDER
         else:
             raise TypeError(f"unknown wall type {type(wall).__name__}")
-        parts.append((near, -np.ones_like(near), np.full(near.shape, w), np.full(near.shape, kind),
-                      n, dd))
+        parts.append(
+            (near, -np.ones_like(near), np.full(near.shape, w), np.full(near.shape, kind), n, dd)
+        )
         gamma.append(g)
     i, j, wall_idx, kind, n, d = (np.concatenate(p) for p in zip(*parts, strict=True))
     i, j, wall_idx, kind = (a.astype(np.int64) for a in (i, j, wall_idx, kind))

@@ -18,7 +18,7 @@ import xarray as xr
 from scipy.optimize import minimize
 from scipy.spatial import cKDTree
 
-from ._contacts import PAIR, PLANE, effective_radius, impinged_pairs
+from ._contacts import CYLINDER, PAIR, effective_radius, impinged_pairs
 from ._march import march
 from ._model import ContactLaw, CylindricalDie, Plane, Spheres
 
@@ -75,8 +75,10 @@ def _overlap_energy(flat, R, die_radius, height, tree_radius):
     xi = np.maximum(R + r - die_radius, 0.0)
     energy += 0.5 * np.sum(xi**2)
     grad[:, :2] += (xi / np.maximum(r, 1e-12))[:, None] * x[:, :2]
-    for xi, sign in ((np.maximum(R - x[:, 2], 0.0), -1.0), (np.maximum(x[:, 2] + R - height, 0.0),
-                                                             1.0)):
+    for xi, sign in (
+        (np.maximum(R - x[:, 2], 0.0), -1.0),
+        (np.maximum(x[:, 2] + R - height, 0.0), 1.0),
+    ):
         energy += 0.5 * np.sum(xi**2)
         grad[:, 2] += sign * xi
     return energy, grad.ravel()
@@ -142,8 +144,9 @@ def _statistics(result, packing: Packing, walls, law: ContactLaw, height: float)
     loaded = P > 0
     names = np.array(["" if w < 0 else walls[w].name for w in c.wall])
     area = np.pi * packing.die_radius**2
-    spheres = Spheres(result.position, packing.spheres.radius, packing.spheres.E,
-                      packing.spheres.nu)
+    spheres = Spheres(
+        result.position, packing.spheres.radius, packing.spheres.E, packing.spheres.nu
+    )
     a = result.radius
     if law.radius_correction:
         a = effective_radius(a, P, c.gamma, c, spheres)
@@ -166,7 +169,7 @@ def _statistics(result, packing: Packing, walls, law: ContactLaw, height: float)
         "impingements": impinged_pairs(a, P, c, spheres)[0].size,
         "iterations": result.iterations,
         "contacts": int(loaded.sum()),
-        "wall_contacts": int(np.sum(loaded & (c.kind != PAIR) & (c.kind != PLANE) | 0)),
+        "wall_contacts": int(np.sum(loaded & (c.kind == CYLINDER))),
     }
 
 
@@ -225,8 +228,10 @@ def die_compaction(
     area = np.pi * packing.die_radius**2
     H_end = packing.spheres.volume / (area * target_density)
     if H_end >= H0:
-        raise ValueError("target_density: must exceed the initial relative density "
-                         f"{packing.relative_density:.3f}")
+        raise ValueError(
+            "target_density: must exceed the initial relative density "
+            f"{packing.relative_density:.3f}"
+        )
     s_end = H0 - H_end
     s_load = np.linspace(0.0, s_end, loading_steps + 1)[1:]
     s_unload = np.linspace(s_end, 0.0, unloading_steps + 1)[1:]
@@ -256,8 +261,11 @@ def die_compaction(
         data,
         coords={
             "step": ("step", np.arange(targets.size), {"long_name": "load step"}),
-            "punch_displacement_mm": ("step", targets, {"units": "mm",
-                                      "long_name": "top punch displacement"}),
+            "punch_displacement_mm": (
+                "step",
+                targets,
+                {"units": "mm", "long_name": "top punch displacement"},
+            ),
             "phase": ("step", phase, {"long_name": "loading phase"}),
         },
         attrs={

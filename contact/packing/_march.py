@@ -67,6 +67,13 @@ def march(
     failed = False
     span = max((abs(v - start) for v in targets), default=0.0)
     min_step = min_step_fraction * span
+    # equilibrium of the initial state
+    first = solve_step(current, walls_at(t), law, tol=tol, **options)
+    if first.converged:
+        current.position = first.position
+        previous = first
+    else:
+        failed = True
     for target in targets:
         if failed:
             results.append(None)

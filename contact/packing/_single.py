@@ -49,8 +49,11 @@ def single_particle_walls(configuration: str, R: float, delta: float) -> list[Pl
         raise ValueError(f"configuration: expected one of {CONFIGURATIONS}, got {configuration!r}")
     lateral = delta if configuration == "hydrostatic" else 0.0
     walls = []
-    for axis, name, shift in ((2, "vertical", delta), (0, "lateral_x", lateral),
-                              (1, "lateral_y", lateral)):
+    for axis, name, shift in (
+        (2, "vertical", delta),
+        (0, "lateral_x", lateral),
+        (1, "lateral_y", lateral),
+    ):
         if name != "vertical" and configuration == "simple":
             continue
         for sign in (1.0, -1.0):
@@ -126,8 +129,11 @@ def single_particle(
     contact_law = ContactLaw(law, int(terms), bool(radius_correction))
     sphere = Spheres(np.zeros((1, 3)), R, E, nu)
     walls0 = single_particle_walls(configuration, R, 0.0)
-    families = [f for f in ("vertical", "lateral_x", "lateral_y", "oblique")
-                if any(w.name == f for w in walls0)]
+    families = [
+        f
+        for f in ("vertical", "lateral_x", "lateral_y", "oblique")
+        if any(w.name == f for w in walls0)
+    ]
     results = march(
         sphere,
         lambda g: single_particle_walls(configuration, R, 0.5 * g),
@@ -166,19 +172,29 @@ def single_particle(
                 radius,
                 {
                     "units": "mm",
-                    "long_name": "effective contact radius a'" if radius_correction
+                    "long_name": "effective contact radius a'"
+                    if radius_correction
                     else "contact radius a",
                 },
             ),
-            "residual": ("gamma", residual, {"units": "1",
-                         "long_name": "force residual relative to the mean contact force"}),
+            "residual": (
+                "gamma",
+                residual,
+                {"units": "1", "long_name": "force residual relative to the mean contact force"},
+            ),
             "converged": ("gamma", converged, {"long_name": "equilibrium found to tolerance"}),
-            "impinged": ("gamma", impinged, {"units": "1",
-                         "long_name": "impinged contact pairs (Eq. 2.37)"}),
+            "impinged": (
+                "gamma",
+                impinged,
+                {"units": "1", "long_name": "impinged contact pairs (Eq. 2.37)"},
+            ),
         },
         coords={
-            "gamma": ("gamma", gamma, {"units": "mm",
-                      "long_name": "two-particle-equivalent displacement 2 delta"}),
+            "gamma": (
+                "gamma",
+                gamma,
+                {"units": "mm", "long_name": "two-particle-equivalent displacement 2 delta"},
+            ),
             "contact": ("contact", families, {"long_name": "contact family"}),
         },
         attrs={

@@ -48,7 +48,7 @@ _REGULARISATION = 1e-9
 
 @dataclass
 class StepResult:
-    """Converged (or last) state of one load step.
+    r"""Converged (or last) state of one load step.
 
     Attributes
     ----------
@@ -282,7 +282,7 @@ class _System:
 
 
 def _merit(out: dict, contacts: Contacts, energy: bool) -> float:
-    """Elastic energy :math:`\sum \tfrac25 P\gamma` (Hertz) or the residual norm."""
+    r"""Elastic energy :math:`\sum \tfrac25 P\gamma` (Hertz) or the residual norm."""
     if energy:
         return float(0.4 * np.sum(out["P"] * np.maximum(contacts.gamma, 0.0)))
     return float(np.linalg.norm(out["r"]))
@@ -308,7 +308,7 @@ def solve_step(
     law: ContactLaw,
     *,
     tol: float = 1e-8,
-    max_iter: int = 60,
+    max_iter: int = 200,
     previous: StepResult | None = None,
     trust_radius: float | None = None,
     margin: float | None = None,
@@ -367,8 +367,11 @@ def solve_step(
         accepted = False
         # full Newton, then the positive semi-definite material stiffness; for Hertz a last
         # try with the residual norm once the energy decrease is below round-off
-        tries = ((True, True), (False, True), (True, False)) if energy else ((True, False),
-                                                                             (False, False))
+        tries = (
+            ((True, True), (False, True), (True, False))
+            if energy
+            else ((True, False), (False, False))
+        )
         for geometric, by_energy in tries:
             J = out["J"] if geometric else system.evaluate(x, P, contacts, True, False)["J"]
             active = out["k"][out["k"] > 0]
