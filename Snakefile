@@ -38,6 +38,7 @@ CONFIG_FILES = [
 
 
 include: "pipeline/rules/tests.smk"
+include: "pipeline/rules/calibration.smk"
 include: "pipeline/rules/contact.smk"
 include: "pipeline/rules/report.smk"
 

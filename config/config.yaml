@@ -13,6 +13,27 @@ tests_reduction:
   ultimate_fraction: 0.8             # eps_max,cyclic = round(0.8 * mean eps_ultimate) (Ch. 4.3)
   min_level_fraction: 0.6667         # eps_min,cyclic <= 2/3 eps_max,cyclic (Ch. 4.3)
 
+calibration:                         # Ch. 5.4, 6.2; quick demo settings (library defaults are thorough)
+  fit_kinds: [cyclic, monotonic]     # virgin tests fitted jointly (Ch. 6.2)
+  validate_kinds: [loading_unloading]  # virgin tests not fitted, for validation (Ch. 5.4.4)
+  n_ogden: 1                         # M, Ogden terms of the elastic branch
+  n_branches: null                   # N; null: the N of the formulation's preset
+  n_branch_terms: 1                  # P, terms per endochronic branch
+  fit_offset: true                   # fit the machine-specimen mismatch offset eps_o
+  damage: true
+  seed: 0
+  n_starts: 6                        # space-filling starts (library default 32)
+  max_nfev: 800                      # evaluations per start (library default 1500)
+  strain_step: 0.002                 # thin the curves for the global stage
+  n_refine: 1                        # optima refined on the full curves
+  refine_nfev: 200
+  n_agree: 0                         # stop early when this many starts agree (0: off)
+  workers: 1                         # processes per formulation; Snakemake runs formulations in parallel
+  sensitivity:
+    relative_change: 0.25            # one-at-a-time +-25 % (Figs 5.4-5.6)
+    sobol_samples: 32                # power of 2; 32*(12+2) model runs
+    sobol_range: 0.2                 # Sobol: uniform +-20 % around the calibrated values
+
 synthetic:                           # `compax demo-data`: the bundled synthetic dataset
   out_dir: resources/demo
   seed: 20201

@@ -1,16 +1,17 @@
-"""Sub-command ``compax contact-figures``: the contact-law curves of the report."""
+"""Sub-commands ``compax contact-figures`` and ``compax packing-figures`` (report curves)."""
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 
 from pipeline.io import atomic_directory, provenance, write_json_atomic
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``contact-figures`` to the ``compax`` parser."""
-    parser = subparsers.add_parser(
+    """Add ``contact-figures`` and ``packing-figures`` to the ``compax`` parser."""
+    contact = subparsers.add_parser(
         "contact-figures",
         help="curves of the contact laws (Figs 2.9, 3.19-3.21) for the report",
         description="Write F/(pi R^2), a/R and the normalized hardness against gamma/2R for "
@@ -18,18 +19,37 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "semi-mechanistic law at the smallest and largest lambda of Table 3.2, with an "
         "index figures.json.",
     )
-    parser.add_argument("--out", required=True, help="output folder")
-    parser.set_defaults(func=_contact_figures)
+    contact.add_argument("--out", required=True, help="output folder")
+    contact.set_defaults(func=_contact_figures)
+    packing = subparsers.add_parser(
+        "packing-figures",
+        help="particle-mechanics solver curves (single particle, die compaction) for the report",
+        description="Run the quasi-static packing solver on the single-particle configurations "
+        "of Fig. 2.6 and a small die compaction, and write their figures with an index "
+        "figures.json.",
+    )
+    packing.add_argument("--out", required=True, help="output folder")
+    packing.set_defaults(func=_packing_figures)
 
 
 def _contact_figures(args: argparse.Namespace) -> int:
     from pipeline.report._contact_figures import contact_figures
 
-    out = Path(args.out)
+    return _write_figures(contact_figures, Path(args.out))
+
+
+def _packing_figures(args: argparse.Namespace) -> int:
+    from pipeline.report._packing_figures import packing_figures
+
+    return _write_figures(packing_figures, Path(args.out))
+
+
+def _write_figures(make: Callable[[Path], list[dict]], out: Path) -> int:
+    """Run a figure maker into a temporary folder; index it; move it into place."""
     with atomic_directory(out) as tmp:
-        figures = contact_figures(tmp)
+        figures = make(tmp)
         for figure in figures:
             figure["path"] = Path(figure["path"]).name
         write_json_atomic(tmp / "figures.json", {"figures": figures, "provenance": provenance()})
-    print(f"{len(figures)} contact-law figures -> {out}")
+    print(f"{len(figures)} figures -> {out}")
     return 0

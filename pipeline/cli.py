@@ -19,6 +19,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "pipeline._cli_tests",
     "pipeline._cli_report",
     "pipeline._cli_contact",
+    "pipeline._cli_calibration",
 )
 
 

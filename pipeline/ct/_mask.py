@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from scipy import ndimage
 from skimage.filters import threshold_otsu
 
-_COARSE_TARGET = 512
+_COARSE_TARGET = 320
 
 
 def air_threshold(planes: np.ndarray) -> float:
@@ -59,15 +60,15 @@ def slice_mask(plane: np.ndarray, threshold: float, *, closing_vox: int = 2) -> 
     Like CT-Analyser's shrink-wrap the boundary follows the specimen outline while
     pores inside are part of the VOI: material (box-filtered gray > threshold) → the
     largest connected component → closing → hole filling. Large slices are processed on
-    a block-mean grid of about 512² and only the boundary band is refined at full
+    a block-mean grid of about 320² and only the boundary band is refined at full
     resolution, which keeps the mask at a few ms per slice.
     """
     b = _coarse_factor(plane.shape)
     ny, nx = plane.shape
-    cy, cx = ny // b, nx // b
-    coarse = plane[: cy * b, : cx * b].reshape(cy, b, cx, b).mean(axis=(1, 3))
     if b == 1:
-        coarse = ndimage.uniform_filter(coarse, size=3)
+        coarse = ndimage.uniform_filter(plane.astype(np.float32), size=3)
+    else:
+        coarse = _block_mean(plane, b)
     material = coarse > threshold
     material = ndimage.binary_opening(material)
     labels, n = ndimage.label(material)
@@ -86,13 +87,49 @@ def slice_mask(plane: np.ndarray, threshold: float, *, closing_vox: int = 2) -> 
         return body
     inner = ndimage.binary_erosion(body)
     outer = ndimage.binary_dilation(body)
-    full = np.zeros(plane.shape, dtype=bool)
-    inner_full = np.repeat(np.repeat(inner, b, axis=0), b, axis=1)
-    outer_full = np.repeat(np.repeat(outer, b, axis=0), b, axis=1)
-    region = (slice(0, cy * b), slice(0, cx * b))
-    smooth = ndimage.uniform_filter(plane[region].astype(np.float32), size=3)
-    full[region] = inner_full | (outer_full & ~inner_full & (smooth > threshold))
-    return full
+    return _refine_band(np.ascontiguousarray(plane), inner, outer, b, np.float32(threshold))
+
+
+@numba.njit(cache=True, parallel=True)
+def _block_mean(plane, b):
+    """Mean over b × b blocks (the coarse grid of a large slice)."""
+    cy, cx = plane.shape[0] // b, plane.shape[1] // b
+    out = np.zeros((cy, cx), dtype=np.float32)
+    scale = 1.0 / (b * b)
+    for i in numba.prange(cy):
+        for y in range(i * b, (i + 1) * b):
+            for x in range(cx * b):
+                out[i, x // b] += plane[y, x]
+        for j in range(cx):
+            out[i, j] *= scale
+    return out
+
+
+@numba.njit(cache=True, parallel=True)
+def _refine_band(plane, inner, outer, b, threshold):
+    """Full-resolution mask: coarse interior, plus 3 × 3-mean material in the band."""
+    ny, nx = plane.shape
+    cy, cx = inner.shape
+    out = np.zeros((ny, nx), dtype=np.bool_)
+    for y in numba.prange(ny):
+        i = min(y // b, cy - 1)
+        for x in range(nx):
+            j = min(x // b, cx - 1)
+            if y // b >= cy or x // b >= cx:
+                continue
+            if inner[i, j]:
+                out[y, x] = True
+            elif outer[i, j]:
+                total = 0.0
+                count = 0
+                for dy in range(-1, 2):
+                    for dx in range(-1, 2):
+                        yy, xx = y + dy, x + dx
+                        if 0 <= yy < ny and 0 <= xx < nx:
+                            total += plane[yy, xx]
+                            count += 1
+                out[y, x] = total > threshold * count
+    return out
 
 
 def touches_border(mask: np.ndarray) -> bool:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+import numba
 import numpy as np
 from scipy import ndimage
 
@@ -87,8 +88,28 @@ def rotation_radius(shape_yx: tuple[int, int], center_yx=None) -> np.ndarray:
 
 
 def ring_profile_sums(plane: np.ndarray, rho: np.ndarray) -> np.ndarray:
-    """Sum of gray values per integer radius about the rotation axis of one slice."""
-    return np.bincount(rho.ravel(), weights=plane.ravel(), minlength=int(rho.max()) + 1)
+    """Sum of gray values per radius bin about the rotation axis of one slice."""
+    return _ring_sums(np.ascontiguousarray(plane), rho, int(rho.max()) + 1)
+
+
+@numba.njit(cache=True)
+def _ring_sums(plane, rho, n):
+    sums = np.zeros(n)
+    for y in range(plane.shape[0]):
+        for x in range(plane.shape[1]):
+            sums[rho[y, x]] += plane[y, x]
+    return sums
+
+
+@numba.njit(cache=True, parallel=True)
+def correct_slice(plane, rho, ring, cup, use_cup):
+    """In place: ``plane − ring(ρ) (+ cupping offset)`` for one slice (fused, parallel)."""
+    for y in numba.prange(plane.shape[0]):
+        for x in range(plane.shape[1]):
+            value = plane[y, x] - ring[rho[y, x]]
+            if use_cup:
+                value += cup[y, x]
+            plane[y, x] = value
 
 
 def ring_signal(
@@ -187,7 +208,8 @@ def fit_cupping(
         band = np.minimum((u / _CUPPING_U_MAX * n_bands).astype(int), n_bands - 1)
         gray = np.clip(np.rint(plane), 0, 255).astype(int)
         keep = mask & (u < _CUPPING_U_MAX)
-        np.add.at(hist, (band[keep], gray[keep]), 1.0)
+        flat = band[keep] * 256 + gray[keep]
+        hist += np.bincount(flat, minlength=n_bands * 256).reshape(n_bands, 256)
     u_mid, peaks, weights = [], [], []
     for b in range(n_bands):
         if hist[b].sum() < 100:
@@ -207,7 +229,9 @@ def fit_cupping(
     return float(coef[1])
 
 
-def gaussian_smooth(block: np.ndarray, sigma_vox: float) -> np.ndarray:
+def gaussian_smooth(
+    block: np.ndarray, sigma_vox: float, keep: tuple[int, int] | None = None
+) -> np.ndarray:
     r"""3D Gaussian smoothing of a slab with halo (Shapiro & Stockman, 2001).
 
     Notes
@@ -215,9 +239,66 @@ def gaussian_smooth(block: np.ndarray, sigma_vox: float) -> np.ndarray:
     .. math:: \tilde g = G_\sigma * g, \quad G_\sigma(\mathbf x) \propto
               e^{-|\mathbf x|^2 / 2\sigma^2}
 
-    truncated at 4σ with ``mode="nearest"`` at the stack ends; with a halo of
-    :attr:`PreprocessSettings.halo` slices the slab result equals whole-volume filtering.
+    separable, truncated at 4σ with edge replication (``mode="nearest"`` of
+    :func:`scipy.ndimage.gaussian_filter`, which it reproduces to float32 rounding) and run
+    in parallel with numba. With a halo of :attr:`PreprocessSettings.halo` slices the slab
+    result equals whole-volume filtering. ``keep = (z0, z1)`` computes only those slices
+    of the block (the slab without its halo), which halves work and memory.
     """
+    z0, z1 = (0, block.shape[0]) if keep is None else keep
     if sigma_vox <= 0:
-        return block
-    return ndimage.gaussian_filter(block, sigma_vox, mode="nearest", truncate=_TRUNCATE)
+        return block[z0:z1]
+    radius = int(_TRUNCATE * sigma_vox + 0.5)
+    x = np.arange(-radius, radius + 1, dtype=np.float64)
+    weights = np.exp(-0.5 * (x / sigma_vox) ** 2)
+    weights = (weights / weights.sum()).astype(np.float32)
+    data = np.ascontiguousarray(block, dtype=np.float32)
+    along_z = np.empty((z1 - z0, *data.shape[1:]), dtype=np.float32)
+    _convolve_z(data, weights, along_z, z0)
+    out = np.empty_like(along_z)
+    _convolve_yx(along_z, weights, out)
+    return out
+
+
+@numba.njit(cache=True, parallel=True, fastmath=True)
+def _convolve_z(src, w, dst, z0):
+    """Convolve along z; output slice k is source slice z0 + k."""
+    nz, ny, nx = src.shape
+    r = (w.size - 1) // 2
+    for y in numba.prange(ny):
+        for k0 in range(dst.shape[0]):
+            z = z0 + k0
+            for x in range(nx):
+                dst[k0, y, x] = 0.0
+            for k in range(-r, r + 1):
+                zz = min(max(z + k, 0), nz - 1)
+                wk = w[k + r]
+                for x in range(nx):
+                    dst[k0, y, x] += wk * src[zz, y, x]
+
+
+@numba.njit(cache=True, parallel=True, fastmath=True)
+def _convolve_yx(src, w, dst):
+    """Convolve every slice along y, then x."""
+    nz, ny, nx = src.shape
+    r = (w.size - 1) // 2
+    for z in numba.prange(nz):
+        row = np.empty(nx + 2 * r, dtype=np.float32)
+        tmp = np.zeros((ny, nx), dtype=np.float32)
+        for y in range(ny):
+            for k in range(-r, r + 1):
+                yy = min(max(y + k, 0), ny - 1)
+                wk = w[k + r]
+                for x in range(nx):
+                    tmp[y, x] += wk * src[z, yy, x]
+        for y in range(ny):
+            for x in range(nx):
+                row[x + r] = tmp[y, x]
+            for x in range(r):
+                row[x] = tmp[y, 0]
+                row[nx + r + x] = tmp[y, nx - 1]
+            for x in range(nx):
+                acc = np.float32(0.0)
+                for k in range(2 * r + 1):
+                    acc += w[k] * row[x + k]
+                dst[z, y, x] = acc

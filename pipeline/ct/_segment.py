@@ -29,6 +29,7 @@ from pipeline._errors import InputError
 from pipeline.ct._mask import air_threshold, slice_mask, touches_border
 from pipeline.ct._preprocess import (
     PreprocessSettings,
+    correct_slice,
     cupping_offset,
     fit_cupping,
     gaussian_smooth,
@@ -234,6 +235,7 @@ class _Preprocessor:
         self.rho = rotation_radius((ny, nx), settings.rotation_center_yx)
         self._cup_center = None
         self._cup = None
+        self._no_cup = np.zeros((1, 1), dtype=np.float32)
 
     def _cupping(self, z: int) -> np.ndarray | None:
         if not self.settings.cupping_correction or self.survey.cupping_coefficient == 0.0:
@@ -259,22 +261,38 @@ class _Preprocessor:
             [slice_mask(raw[z - h0], self.survey.air_threshold) for z in range(z0, z1)]
         )
         corrected = raw
+        no_rings = np.zeros(self.survey.ring_signals.shape[1], dtype=np.float32)
         for k in range(h1 - h0):
             z = h0 + k
-            if self.settings.ring_removal:
-                corrected[k] -= self.survey.ring_signals[z // _RING_GROUP][self.rho]
+            ring = self.survey.ring_signals[z // _RING_GROUP]
             cup = self._cupping(z)
-            if cup is not None:
-                corrected[k] += cup
-        unsmoothed = corrected[z0 - h0 : z1 - h0].copy()
-        smoothed = gaussian_smooth(corrected, self.settings.smoothing_sigma_vox)
-        return smoothed[z0 - h0 : z1 - h0], unsmoothed, masks
+            correct_slice(
+                corrected[k],
+                self.rho,
+                ring if self.settings.ring_removal else no_rings,
+                self._no_cup if cup is None else cup,
+                cup is not None,
+            )
+        own = (z0 - h0, z1 - h0)
+        smoothed = gaussian_smooth(corrected, self.settings.smoothing_sigma_vox, keep=own)
+        return smoothed, corrected[own[0] : own[1]], masks
 
 
-def _quantise(smoothed: np.ndarray, unsmoothed: np.ndarray):
-    primary = np.clip(np.rint(smoothed * PRIMARY_LEVELS_PER_GRAY), 0, _N_PRIMARY - 1)
-    score = np.clip(np.rint(unsmoothed), 0, _N_SCORE - 1)
-    return primary.astype(np.uint16), score.astype(np.uint8)
+@numba.njit(cache=True, parallel=True)
+def _quantise(smoothed, unsmoothed):
+    """Smoothed value in 1/16 gray levels (uint16) and unsmoothed gray level (uint8)."""
+    nz, ny, nx = smoothed.shape
+    primary = np.empty((nz, ny, nx), dtype=np.uint16)
+    score = np.empty((nz, ny, nx), dtype=np.uint8)
+    top_p = float(_N_PRIMARY - 1)
+    for z in numba.prange(nz):
+        for y in range(ny):
+            for x in range(nx):
+                p = np.rint(smoothed[z, y, x] * PRIMARY_LEVELS_PER_GRAY)
+                primary[z, y, x] = np.uint16(min(max(p, 0.0), top_p))
+                s = np.rint(unsmoothed[z, y, x])
+                score[z, y, x] = np.uint8(min(max(s, 0.0), 255.0))
+    return primary, score
 
 
 @numba.njit(cache=True, parallel=True)
@@ -290,7 +308,7 @@ def _joint_histogram(primary, score, mask, n_primary, n_score, n_threads):
     return local.sum(axis=0)
 
 
-def scan_histogram(stack, survey: ScanSurvey, settings: PreprocessSettings, *, slab: int = 16):
+def scan_histogram(stack, survey: ScanSurvey, settings: PreprocessSettings, *, slab: int = 8):
     """Pass 2: joint histogram ``H[smoothed level, unsmoothed level]`` inside the mask.
 
     Returns
@@ -512,7 +530,7 @@ def segment_scan(
     description: str | None = None,
     tessellation: Mapping | None = None,
     labels_out: np.ndarray | None = None,
-    slab: int = 16,
+    slab: int = 8,
     compression_level: int = 1,
 ) -> Segmentation:
     """Pass 3: classify every voxel, write labels and count phases.

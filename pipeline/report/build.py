@@ -15,6 +15,7 @@ from pipeline import __version__
 from pipeline.config import WorkflowConfig
 from pipeline.io import atomic_directory, provenance, sha256, write_text_atomic
 from pipeline.report import _figures as figures
+from pipeline.report._calibration import calibration_context
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 
@@ -49,7 +50,9 @@ def build_report(cfg: WorkflowConfig, results: str | Path, out_dir: str | Path) 
     with atomic_directory(out_dir) as tmp:
         (tmp / "figures").mkdir()
         context = _context(cfg, tests_dir, tmp / "figures")
-        context["contact_figures"] = _contact(results / "contact", tmp / "figures")
+        context["contact_figures"] = _figure_folder(results / "contact", tmp / "figures")
+        context["packing_figures"] = _figure_folder(results / "packing", tmp / "figures")
+        context["calibration"] = calibration_context(results, tmp / "figures")
         template = jinja2.Environment(
             loader=jinja2.FileSystemLoader(TEMPLATES), autoescape=True
         ).get_template("index.html")
@@ -156,14 +159,14 @@ def _context(cfg: WorkflowConfig, tests_dir: Path, fig_dir: Path) -> dict[str, A
     }
 
 
-def _contact(contact_dir: Path, fig_dir: Path) -> list[dict]:
-    """Copy the contact-law figures into the report (self-contained) and list them."""
-    index = contact_dir / "figures.json"
+def _figure_folder(folder: Path, fig_dir: Path) -> list[dict]:
+    """Copy a figure folder's PNGs (listed in its figures.json) into the report."""
+    index = folder / "figures.json"
     if not index.exists():
         return []
     figures = json.loads(index.read_text(encoding="utf-8"))["figures"]
     for figure in figures:
-        shutil.copy(contact_dir / figure["path"], fig_dir / figure["path"])
+        shutil.copy(folder / figure["path"], fig_dir / figure["path"])
         figure["src"] = f"figures/{figure['path']}"
     return figures
 

@@ -1,4 +1,4 @@
-# Contact laws (Ch. 2-3): curves of the report.
+# Contact laws (Ch. 2-3) and the packing solver (Ch. 1.2): curves of the report.
 from pipeline.workflow import compax
 
 
@@ -9,3 +9,12 @@ rule contact_figures:
         f"{RESULTS}/logs/contact.log",
     run:
         compax(["contact-figures", "--out", output[0]], log[0])
+
+
+rule packing_figures:
+    output:
+        directory(f"{RESULTS}/packing"),
+    log:
+        f"{RESULTS}/logs/packing.log",
+    run:
+        compax(["packing-figures", "--out", output[0]], log[0])

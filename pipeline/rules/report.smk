@@ -5,6 +5,8 @@ rule report:
     input:
         tests=rules.summarize_tests.output,
         contact=rules.contact_figures.output,
+        packing=rules.packing_figures.output,
+        calibration=rules.calibration.input,
         curves=expand(f"{RESULTS}/tests/{{test}}/curve.nc", test=TESTS.index),
         sheets=CONFIG_FILES,
     output:

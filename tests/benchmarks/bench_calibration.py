@@ -34,7 +34,9 @@ def recovery(name: str, seed: int) -> dict:
     tests, truth = synthetic_tests(
         params, strain_max=strain_max, strain_min=strain_min, strain_offset=0.012, seed=seed
     )
-    noise = np.sqrt(np.mean([(0.01 * t.max()) ** 2 for t in truth]))
+    # pooled over points, as the RMSE: sqrt(sum_t N_t sigma_t^2 / sum_t N_t)
+    sizes = np.array([t.size for t in truth])
+    noise = np.sqrt(np.sum(sizes * np.array([0.01 * t.max() for t in truth]) ** 2) / sizes.sum())
     began = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IdentifiabilityWarning)

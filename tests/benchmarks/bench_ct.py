@@ -32,7 +32,7 @@ GEOMETRY = {"n_discs": 3, "n_sectors": 20, "ring_width_mm": 0.6, "r_max_mm": 12.
 
 
 def write_stack(path: Path, n_slices: int, size: int, voxel_um: float = 10.0) -> Path:
-    """A full-size synthetic 8-bit stack: a phantom block tiled over a 25.7 mm cylinder.
+    """A full-size synthetic 8-bit stack: a phantom block tiled over a cylinder.
 
     The 128³ phantom block (grains, aluminium, pores, blur, noise) is tiled periodically
     with per-slab shifts; cupping and the air outside are added per slice. Written as an
@@ -49,7 +49,7 @@ def write_stack(path: Path, n_slices: int, size: int, voxel_um: float = 10.0) ->
     yy, xx = np.mgrid[0:size, 0:size].astype(np.float32)
     c = (size - 1) / 2
     r = np.hypot(yy - c, xx - c)
-    radius = 12.85e3 / voxel_um
+    radius = 0.49 * size  # 25.2 mm across in the 25.7 mm field of the 2570-pixel slices
     inside = r < radius
     cup = (-10.0 * np.clip(1 - (r / radius) ** 2, 0, None)).astype(np.int16)
     reps = -(-size // 128)
@@ -130,7 +130,13 @@ def _in_child(target, *args) -> dict:
     queue = ctx.Queue()
     process = ctx.Process(target=target, args=(*args, queue))
     process.start()
-    result = queue.get()
+    while True:
+        try:
+            result = queue.get(timeout=5)
+            break
+        except Exception:  # queue.Empty: keep waiting while the child lives
+            if not process.is_alive():
+                raise RuntimeError(f"{target.__name__} failed (exit {process.exitcode})")
     process.join()
     return result
 

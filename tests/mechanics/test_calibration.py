@@ -199,7 +199,8 @@ def small_fit():
 
 def test_small_fit_reaches_the_noise_level(small_fit):
     truth, tests, clean, result = small_fit
-    noise = np.sqrt(np.mean([(0.01 * c.max()) ** 2 for c in clean]))
+    sizes = np.array([c.size for c in clean])  # noise pooled over points, as the RMSE
+    noise = np.sqrt(np.sum(sizes * np.array([0.01 * c.max() for c in clean]) ** 2) / sizes.sum())
     assert result.rmse <= 1.05 * noise
     assert result.strain_offset == pytest.approx(0.01, abs=1e-3)
     for test, stress in zip(tests, clean, strict=True):
