@@ -18,12 +18,12 @@ closer than a skin), rebuilt whenever a particle has moved half the skin.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import minimize
 from scipy.spatial import cKDTree
 
-__all__ = ["jam", "overlap_energy", "relax"]
+__all__ = ["jam", "relax"]
 
 # overlaps (relative to the smallest radius) below this count as none: the state is unjammed
 _ZERO_OVERLAP = 1.0e-7
@@ -39,52 +39,90 @@ def _candidates(x: NDArray, R: NDArray, skin: float) -> tuple[NDArray, NDArray]:
     return i[keep], j[keep]
 
 
-def overlap_energy(
-    flat: NDArray, R: NDArray, die_radius: float, height: float, i: NDArray, j: NDArray
-) -> tuple[float, NDArray]:
-    r"""Harmonic overlap energy of spheres in the die and its gradient.
-
-    Parameters
-    ----------
-    flat : (3N,) ndarray
-        Centres, mm, flattened.
-    R : (N,) ndarray
-        Radii, mm.
-    die_radius, height : float
-        Die radius and punch distance, mm (punches at z = 0 and z = ``height``).
-    i, j : (P,) int ndarrays
-        Candidate pairs.
-
-    Returns
-    -------
-    U : float
-        mm².
-    grad : (3N,) ndarray
-        mm.
-
-    Notes
-    -----
-    .. math:: U = \tfrac12\sum_{ij}\xi_{ij}^2 + \tfrac12\sum_i\big(\xi_{i,\mathrm{die}}^2
-              + \xi_{i,\mathrm{bottom}}^2 + \xi_{i,\mathrm{top}}^2\big),\qquad
-              \xi = \max(0,\ \text{radii} - \text{distance})
-    """
-    x = flat.reshape(-1, 3)
+@numba.njit(cache=True)
+def _forces(x, R, die_radius, height, i, j, F):
+    """Harmonic overlap forces :math:`-\\partial U/\\partial\\mathbf{x}` into ``F``; returns *U*."""
     N = x.shape[0]
-    d = x[j] - x[i]
-    dist = np.linalg.norm(d, axis=1)
-    xi = np.maximum(R[i] + R[j] - dist, 0.0)
-    f = (xi / np.maximum(dist, 1e-300))[:, None] * d
-    grad = np.empty((N, 3))
-    for a in range(3):
-        grad[:, a] = np.bincount(i, f[:, a], minlength=N) - np.bincount(j, f[:, a], minlength=N)
-    r = np.hypot(x[:, 0], x[:, 1])
-    xi_die = np.maximum(R + r - die_radius, 0.0)
-    grad[:, :2] += (xi_die / np.maximum(r, 1e-300))[:, None] * x[:, :2]
-    xi_bottom = np.maximum(R - x[:, 2], 0.0)
-    xi_top = np.maximum(x[:, 2] + R - height, 0.0)
-    grad[:, 2] += xi_top - xi_bottom
-    U = 0.5 * (xi @ xi + xi_die @ xi_die + xi_bottom @ xi_bottom + xi_top @ xi_top)
-    return float(U), grad.ravel()
+    U = 0.0
+    for k in range(N):
+        F[k, 0] = 0.0
+        F[k, 1] = 0.0
+        F[k, 2] = 0.0
+        r = np.hypot(x[k, 0], x[k, 1])
+        xi = R[k] + r - die_radius
+        if xi > 0.0 and r > 0.0:
+            U += 0.5 * xi * xi
+            F[k, 0] -= xi * x[k, 0] / r
+            F[k, 1] -= xi * x[k, 1] / r
+        xi = R[k] - x[k, 2]
+        if xi > 0.0:
+            U += 0.5 * xi * xi
+            F[k, 2] += xi
+        xi = x[k, 2] + R[k] - height
+        if xi > 0.0:
+            U += 0.5 * xi * xi
+            F[k, 2] -= xi
+    for m in range(i.shape[0]):
+        a, b = i[m], j[m]
+        d0 = x[b, 0] - x[a, 0]
+        d1 = x[b, 1] - x[a, 1]
+        d2 = x[b, 2] - x[a, 2]
+        dist = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        xi = R[a] + R[b] - dist
+        if xi > 0.0 and dist > 0.0:
+            U += 0.5 * xi * xi
+            s = xi / dist
+            F[a, 0] -= s * d0
+            F[a, 1] -= s * d1
+            F[a, 2] -= s * d2
+            F[b, 0] += s * d0
+            F[b, 1] += s * d1
+            F[b, 2] += s * d2
+    return U
+
+
+@numba.njit(cache=True)
+def _fire(x, R, die_radius, height, i, j, f_tol, max_move, max_steps):
+    """FIRE minimisation of *U* (Bitzek et al. 2006) in place; stops at ``max|F| < f_tol``,
+    after ``max_steps`` or once a particle has moved ``max_move`` (Verlet list stale).
+
+    Returns (steps, converged)."""
+    N = x.shape[0]
+    F = np.zeros((N, 3))
+    v = np.zeros((N, 3))
+    x0 = x.copy()
+    dt, dt_max, alpha, n_pos = 0.05, 0.3, 0.1, 0
+    for step in range(max_steps):
+        _forces(x, R, die_radius, height, i, j, F)
+        f_max = np.max(np.abs(F))
+        if f_max < f_tol:
+            return step, True
+        power = np.sum(F * v)
+        if power > 0.0:
+            vn = np.sqrt(np.sum(v * v))
+            fn = np.sqrt(np.sum(F * F))
+            v = (1.0 - alpha) * v + alpha * vn / fn * F
+            n_pos += 1
+            if n_pos > 5:
+                dt = min(1.1 * dt, dt_max)
+                alpha *= 0.99
+        else:
+            v[:] = 0.0
+            dt *= 0.5
+            alpha = 0.1
+            n_pos = 0
+        v += dt * F
+        x += dt * v
+        if step % 64 == 0:
+            moved = 0.0
+            for k in range(N):
+                d = np.sqrt(
+                    (x[k, 0] - x0[k, 0]) ** 2 + (x[k, 1] - x0[k, 1]) ** 2 + (x[k, 2] - x0[k, 2]) ** 2
+                )
+                moved = max(moved, d)
+            if moved > max_move:
+                return step, False
+    return max_steps, False
 
 
 def _max_overlap(x: NDArray, R: NDArray, die_radius: float, height: float) -> float:
@@ -96,9 +134,15 @@ def _max_overlap(x: NDArray, R: NDArray, die_radius: float, height: float) -> fl
 
 
 def relax(
-    x: NDArray, R: NDArray, die_radius: float, height: float, *, max_rounds: int = 20
+    x: NDArray,
+    R: NDArray,
+    die_radius: float,
+    height: float,
+    *,
+    f_tol: float,
+    max_steps: int = 200_000,
 ) -> tuple[NDArray, float]:
-    """Minimise the harmonic overlap energy from ``x``.
+    """Minimise the harmonic overlap energy from ``x`` (FIRE over a Verlet list).
 
     Parameters
     ----------
@@ -108,8 +152,10 @@ def relax(
         Radii, mm.
     die_radius, height : float
         mm.
-    max_rounds : int
-        Verlet-list rebuilds before giving up.
+    f_tol : float
+        Stop once the largest force component (an overlap, mm) is below this.
+    max_steps : int
+        FIRE steps in all.
 
     Returns
     -------
@@ -120,25 +166,14 @@ def relax(
     """
     skin = 0.5 * float(R.min())
     x = np.array(x, dtype=float)
-    scale = float(R.min())
-    for _ in range(max_rounds):
+    done = 0
+    while done < max_steps:
         i, j = _candidates(x, R, skin)
-        solution = minimize(
-            overlap_energy,
-            x.ravel(),
-            args=(R, die_radius, height, i, j),
-            jac=True,
-            method="L-BFGS-B",
-            options={
-                "maxiter": 5000,
-                "gtol": 1e-3 * _ZERO_OVERLAP * scale,
-                "ftol": 1e-24,
-                "maxcor": 20,
-            },
+        steps, converged = _fire(
+            x, R, float(die_radius), float(height), i, j, f_tol, 0.5 * skin, max_steps - done
         )
-        moved = np.max(np.abs(solution.x.reshape(-1, 3) - x), initial=0.0)
-        x = solution.x.reshape(-1, 3)
-        if moved < 0.25 * skin:
+        done += steps + 1
+        if converged:
             break
     return x, _max_overlap(x, R, die_radius, height)
 

@@ -7,7 +7,8 @@ Supported inputs (8- or 16-bit):
   contrast window ("Minimum/Maximum for CS to Image Conversion");
 * a multi-page TIFF or an OME-TIFF (voxel size from the OME ``PhysicalSizeX``).
 
-Nothing is read until a slab is requested; uncompressed files are memory-mapped.
+Nothing is read until a slab is requested; an uncompressed contiguous TIFF is read slab
+by slab straight from the file at its data offset (no memory map stays resident).
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ class CTStack:
     first_slice: int = 0
     _files: tuple[Path, ...] = field(default=(), repr=False)
     _series_file: Path | None = field(default=None, repr=False)
+    _data_offset: int | None = field(default=None, repr=False)
 
     @property
     def ndim(self) -> int:
@@ -103,13 +105,14 @@ class CTStack:
                 out[k] = plane
             return out
         n = z1 - z0
-        try:
-            mapped = tifffile.memmap(self._series_file, mode="r")
-        except (ValueError, TypeError, OSError):
-            mapped = None
-        if mapped is not None:
-            out[:] = mapped.reshape(-1, *self.shape[1:])[g0 : g0 + n]
-            del mapped
+        if self._data_offset is not None:
+            # Uncompressed contiguous data: read the slab straight from the file (no mmap,
+            # so nothing of the file stays resident).
+            plane = int(np.prod(self.shape[1:]))
+            with open(self._series_file, "rb") as handle:
+                handle.seek(self._data_offset + g0 * plane * self.dtype.itemsize)
+                data = np.fromfile(handle, dtype=self.dtype, count=n * plane)
+            out[:] = data.reshape(out.shape)
             return out
         with tifffile.TiffFile(self._series_file) as tif:
             pages = tif.series[0].pages
@@ -237,6 +240,7 @@ def open_stack(
         first_slice=drop_top,
         _files=stack._files,
         _series_file=stack._series_file,
+        _data_offset=stack._data_offset,
     )
 
 
@@ -307,6 +311,8 @@ def _open_file(path: Path, voxel_size_um: float | None) -> CTStack:
             shape = tuple(series.shape)
             dtype = np.dtype(series.dtype)
             metadata_size = _ome_voxel_size(tif)
+            offset = series.dataoffset
+            byteorder_ok = tif.byteorder == "<" or np.dtype(series.dtype).itemsize == 1
             page_shapes = {tuple(p.shape) for p in series.pages}
             page_dtypes = {np.dtype(p.dtype) for p in series.pages}
             if len(tif.series) > 1 and not tif.is_ome:
@@ -331,4 +337,5 @@ def _open_file(path: Path, voxel_size_um: float | None) -> CTStack:
         dtype=_check_dtype(dtype, path),
         voxel_size_um=_resolve_voxel_size(metadata_size, voxel_size_um, path),
         _series_file=path,
+        _data_offset=int(offset) if offset is not None and byteorder_ok else None,
     )

@@ -2,6 +2,8 @@
 # per specimen the comparison of its scans. Settings: config["ct"] (see the issue-3 report).
 import re
 
+import pandas as pd
+
 from pipeline.workflow import compax
 
 CT = config.get("ct", {})
@@ -33,7 +35,7 @@ def _ct_segment_args(scan):
     args = ["--drop-top", CT.get("drop_top", 68), "--drop-bottom", CT.get("drop_bottom", 70),
             "--method", CT.get("method", "unsmoothed-al"),
             "--smoothing-sigma-vox", CT_PRE.get("smoothing_sigma_vox", 1.0)]
-    if row.get("voxel_size_um") == row.get("voxel_size_um"):  # not NaN
+    if pd.notna(row.get("voxel_size_um")):
         args += ["--voxel-size-um", row["voxel_size_um"]]
     if not CT_PRE.get("ring_removal", True):
         args.append("--no-ring-removal")
@@ -41,7 +43,7 @@ def _ct_segment_args(scan):
         args.append("--no-cupping-correction")
     specimen = SPECIMENS.loc[row[_SPECIMEN_COLUMN]]
     weight = specimen.get("weight_g")
-    if CT.get("targets", "mass_balance") == "truth" or weight != weight or weight is None:
+    if CT.get("targets", "mass_balance") == "truth" or pd.isna(weight):
         # Phantoms: the ground-truth fractions written by ct-phantom beside the slices.
         args += ["--targets-json", f"{row['path']}/{scan}_truth.json"]
     else:

@@ -42,8 +42,9 @@ def write_stack(path: Path, n_slices: int, size: int, voxel_um: float = 10.0) ->
 
     from pipeline.synthetic.phantom import PhantomSpec, phantom_image, phantom_labels
 
-    block_spec = PhantomSpec(shape=(128, 160, 160), diameter_mm=3.0, cupping=0.0,
-                             ring_amplitude=0.0, seed=11)
+    block_spec = PhantomSpec(
+        shape=(128, 160, 160), diameter_mm=3.0, cupping=0.0, ring_amplitude=0.0, seed=11
+    )
     block = phantom_image(phantom_labels(block_spec), block_spec, 5)[:, 16:144, 16:144]
     block = block.astype(np.int16)
     yy, xx = np.mgrid[0:size, 0:size].astype(np.float32)
@@ -58,14 +59,18 @@ def write_stack(path: Path, n_slices: int, size: int, voxel_um: float = 10.0) ->
             tile = np.roll(block[z % 128], shift=(z // 128) * 37, axis=(0, 1))
             plane = np.tile(tile, (reps, reps))[:size, :size] + cup
             plane = np.where(inside, plane, 8 + (z * 7 + yy.astype(np.int16)) % 5)
-            tif.write(np.clip(plane, 0, 255).astype(np.uint8), contiguous=True,
-                      metadata=None)
+            tif.write(np.clip(plane, 0, 255).astype(np.uint8), contiguous=True, metadata=None)
     return path
 
 
 def _streamed(path: str, out_dir: str, queue) -> None:
-    from pipeline.ct import PreprocessSettings, scan_histogram, scan_thresholds
-    from pipeline.ct import segment_scan, survey_scan
+    from pipeline.ct import (
+        PreprocessSettings,
+        scan_histogram,
+        scan_thresholds,
+        segment_scan,
+        survey_scan,
+    )
     from pipeline.ct._pictures import save_slices_png
     from pipeline.io.ct_stack import open_stack
 
@@ -85,17 +90,31 @@ def _streamed(path: str, out_dir: str, queue) -> None:
     times["thresholds"] = time.perf_counter() - t
     t = time.perf_counter()
     geometry = GEOMETRY if stack.shape[1] * stack.voxel_size_mm > 24.5 else None
-    seg = segment_scan(stack, survey, settings, thresholds,
-                       labels_path=Path(out_dir) / "labels.tif", tessellation=geometry)
+    seg = segment_scan(
+        stack,
+        survey,
+        settings,
+        thresholds,
+        labels_path=Path(out_dir) / "labels.tif",
+        tessellation=geometry,
+    )
     times["segmentation+tessellation"] = time.perf_counter() - t
     t = time.perf_counter()
-    save_slices_png(Path(out_dir) / "axial.png", [seg.axial_labels], ["axial"],
-                    stack.voxel_size_mm)
+    save_slices_png(
+        Path(out_dir) / "axial.png", [seg.axial_labels], ["axial"], stack.voxel_size_mm
+    )
     times["pictures"] = time.perf_counter() - t
-    error = max(abs(seg.achieved[p] - v) for p, v in
-                zip(seg.achieved, TARGETS.values(), strict=True))
-    queue.put({"times": times, "n_voxels": stack.n_voxels, "max_fraction_error": error,
-               "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024})
+    error = max(
+        abs(seg.achieved[p] - v) for p, v in zip(seg.achieved, TARGETS.values(), strict=True)
+    )
+    queue.put(
+        {
+            "times": times,
+            "n_voxels": stack.n_voxels,
+            "max_fraction_error": error,
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        }
+    )
 
 
 def _naive(path: str, queue) -> None:
@@ -119,10 +138,18 @@ def _naive(path: str, queue) -> None:
     inside = smoothed[mask]
     cumulative = np.cumsum(list(TARGETS.values()))[:-1]
     bounds = np.quantile(inside, cumulative)
-    labels = np.where(mask, np.digitize(smoothed, bounds) + 1, 0).astype(np.uint8)
+    labels = mask.astype(np.uint8)
+    for bound in bounds:
+        labels += mask & (smoothed > bound)
     times["thresholds+segmentation"] = time.perf_counter() - t
-    queue.put({"times": times, "n_voxels": volume.size, "labels_sum": int(labels.sum()),
-               "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024})
+    queue.put(
+        {
+            "times": times,
+            "n_voxels": volume.size,
+            "labels_sum": int(labels.sum()),
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        }
+    )
 
 
 def _in_child(target, *args) -> dict:
@@ -136,7 +163,7 @@ def _in_child(target, *args) -> dict:
             break
         except Exception:  # queue.Empty: keep waiting while the child lives
             if not process.is_alive():
-                raise RuntimeError(f"{target.__name__} failed (exit {process.exitcode})")
+                raise RuntimeError(f"{target.__name__} failed (exit {process.exitcode})") from None
     process.join()
     return result
 
@@ -144,8 +171,10 @@ def _in_child(target, *args) -> dict:
 def _print(name: str, result: dict) -> float:
     total = sum(result["times"].values())
     rate = result["n_voxels"] / total / 1e6
-    print(f"\n{name}: {result['n_voxels'] / 1e9:.2f} Gvox in {total:.1f} s = {rate:.1f} Mvox/s,"
-          f" peak RSS {result['peak_rss_mb']:.0f} MB")
+    print(
+        f"\n{name}: {result['n_voxels'] / 1e9:.2f} Gvox in {total:.1f} s = {rate:.1f} Mvox/s,"
+        f" peak RSS {result['peak_rss_mb']:.0f} MB"
+    )
     for stage, seconds in result["times"].items():
         print(f"  {stage:28s} {seconds:8.1f} s")
     if "max_fraction_error" in result:
@@ -165,8 +194,9 @@ def main(argv=None) -> int:
     try:
         t = time.perf_counter()
         full = write_stack(work / "full.tif", args.slices, args.size)
-        print(f"wrote {args.size}x{args.size}x{args.slices} stack in "
-              f"{time.perf_counter() - t:.0f} s")
+        print(
+            f"wrote {args.size}x{args.size}x{args.slices} stack in {time.perf_counter() - t:.0f} s"
+        )
         (work / "out").mkdir(exist_ok=True)
         streamed = _in_child(_streamed, str(full), str(work / "out"))
         _print("streamed (full size)", streamed)
@@ -178,8 +208,10 @@ def main(argv=None) -> int:
             s = _in_child(_streamed, str(small), str(work / "out"))
             n = _in_child(_naive, str(small))
             ts, tn = _print(f"streamed ({side}x{side}x{args.slices})", s), _print("naive", n)
-            print(f"\nratio naive/streamed: time {tn / ts:.2f}x, peak memory "
-                  f"{n['peak_rss_mb'] / s['peak_rss_mb']:.2f}x")
+            print(
+                f"\nratio naive/streamed: time {tn / ts:.2f}x, peak memory "
+                f"{n['peak_rss_mb'] / s['peak_rss_mb']:.2f}x"
+            )
             report.update({"streamed_1gvox": s, "naive_1gvox": n})
         print(json.dumps(report, indent=1, default=float))
     finally:

@@ -141,15 +141,3 @@ def test_bad_input_names_the_file(workdir, calibrated):
     with pytest.raises(InputError, match="calibration result not found"):
         _compax(["validate-calibration", "--formulation", "85-15", "--calibration",
                  "missing.json", *base])  # fmt: skip
-
-
-def test_rules_form_a_dag(workdir):
-    wrapper = workdir / "Snakefile.calibration"
-    wrapper.write_text(
-        f'include: "{REPO / "Snakefile"}"\ninclude: "{REPO / "pipeline/rules/calibration.smk"}"\n'
-    )
-    run = _run([sys.executable, "-m", "snakemake", "--snakefile", str(wrapper), "-n",
-                "--forceall", "calibration"], workdir)  # fmt: skip
-    assert run.returncode == 0, run.stderr[-3000:]
-    for rule in ("calibrate_formulation", "validate_calibration", "calibration_sensitivity"):
-        assert rule in run.stdout

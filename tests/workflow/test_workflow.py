@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+import yaml
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -48,6 +49,11 @@ def workdir(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("tiny")
     shutil.copytree(REPO / "config", root / "config")
     (root / "config" / "tests.tsv").write_text(TINY_TESTS)
+    config = yaml.safe_load((root / "config" / "config.yaml").read_text())
+    config["calibration"].update(  # a quick fit: this test checks wiring, not the optimum
+        n_starts=2, max_nfev=150, refine_nfev=40, sensitivity={"sobol_samples": 4}
+    )
+    (root / "config" / "config.yaml").write_text(yaml.safe_dump(config))
     done = _run([sys.executable, "-m", "pipeline.cli", "demo-data", "--quiet"], root)
     assert done.returncode == 0, done.stderr
     run = _snakemake(root)
@@ -71,7 +77,15 @@ def test_outputs_and_report(workdir):
     ageing = pd.read_csv(results / "tests" / "ageing.csv", comment="#")
     assert set(ageing["specimen_id"]) == {"85-15-05"}
     html = (results / "report" / "index.html").read_text()
-    for needle in ("Formulation 85-15", "85-15-05", "Provenance", "figures/cycles_85-15-05.png"):
+    for needle in (
+        "Formulation 85-15",
+        "85-15-05",
+        "Provenance",
+        "figures/cycles_85-15-05.png",
+        "Calibration of the endochronic-damage model",
+        "Contact laws",
+        "packing solver",
+    ):
         assert needle in html
     for src in ("cyclic_85-15-05.png", "cycles_85-15-05.png", "monotonic_85-15.png"):
         assert (results / "report" / "figures" / src).stat().st_size > 10_000
