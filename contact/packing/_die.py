@@ -1,10 +1,9 @@
 r"""Random polydisperse packings in a cylindrical die and their die compaction (Ch. 1.2).
 
 The initial packing is deterministic by seed: radii are drawn from a uniform distribution of
-diameters, centres uniformly in the die, and the overlaps are then relaxed by minimising the
-harmonic overlap energy :math:`\sum \tfrac12\xi^2` (L-BFGS, analytic gradient).  Below the
-jamming density the result has no overlaps; above it, a jammed packing with small overlaps
-whose contact network carries the first load step.
+diameters, centres uniformly in the die, and the top punch is then lowered with soft-sphere
+relaxation until the packing just jams (:mod:`._jamming`): its contact network carries the
+first load step while its overlaps stay tiny, as the nonlocal law needs.
 
 Die compaction moves the top punch down from the packing height :math:`H_0` in load steps to
 the target relative density, then back.  Relative density is the particle volume over the die
@@ -15,10 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 import xarray as xr
-from scipy.optimize import minimize
-from scipy.spatial import cKDTree
 
 from ._contacts import CYLINDER, PAIR, effective_radius, impinged_pairs
+from ._jamming import jam, relax
 from ._march import march
 from ._model import ContactLaw, CylindricalDie, Plane, Spheres
 
@@ -57,38 +55,13 @@ def die_walls(die_radius: float, height: float) -> list:
     ]
 
 
-def _overlap_energy(flat, R, die_radius, height, tree_radius):
-    x = flat.reshape(-1, 3)
-    pairs = cKDTree(x).query_pairs(tree_radius, output_type="ndarray")
-    grad = np.zeros_like(x)
-    energy = 0.0
-    if pairs.size:
-        i, j = pairs[:, 0], pairs[:, 1]
-        d = x[j] - x[i]
-        dist = np.linalg.norm(d, axis=1)
-        xi = np.maximum(R[i] + R[j] - dist, 0.0)
-        energy += 0.5 * np.sum(xi**2)
-        f = (xi / np.maximum(dist, 1e-12))[:, None] * d
-        np.add.at(grad, i, f)
-        np.add.at(grad, j, -f)
-    r = np.linalg.norm(x[:, :2], axis=1)
-    xi = np.maximum(R + r - die_radius, 0.0)
-    energy += 0.5 * np.sum(xi**2)
-    grad[:, :2] += (xi / np.maximum(r, 1e-12))[:, None] * x[:, :2]
-    for xi, sign in (
-        (np.maximum(R - x[:, 2], 0.0), -1.0),
-        (np.maximum(x[:, 2] + R - height, 0.0), 1.0),
-    ):
-        energy += 0.5 * np.sum(xi**2)
-        grad[:, 2] += sign * xi
-    return energy, grad.ravel()
-
-
 def random_packing(
     n: int,
     *,
     diameter_range_mm: tuple[float, float] = (0.106, 0.355),
-    density: float = 0.6,
+    density: float = 0.5,
+    jammed: bool = True,
+    overlap: float = 1e-2,
     aspect_ratio: float = 1.0,
     E: float = 1.0e3,
     nu: float = 0.3,
@@ -103,9 +76,15 @@ def random_packing(
     diameter_range_mm : (float, float)
         Diameters are uniform in this range, mm (default the 106-355 µm sieve cut).
     density : float
-        Relative density of the packing between the punches.
+        Relative density at which the centres are placed; it sets the die radius.
+    jammed : bool
+        Lower the top punch until the packing just jams (:func:`._jamming.jam`); the packing
+        then sits at its jamming density with overlaps of at most ``overlap`` times the
+        smallest radius.  Otherwise the overlaps are removed at ``density``.
+    overlap : float
+        Largest overlap relative to the smallest radius.
     aspect_ratio : float
-        Height over die diameter.
+        Height over die diameter at ``density``.
     E, nu : float
         Elastic constants of all spheres (MPa, -); change ``packing.spheres.E`` for mixtures.
     seed : int
@@ -115,6 +94,11 @@ def random_packing(
     Returns
     -------
     Packing
+
+    Raises
+    ------
+    ValueError
+        ``jammed=False`` and ``density`` is above the jamming density, so that overlaps remain.
     """
     rng = np.random.default_rng(seed)
     lo, hi = diameter_range_mm
@@ -125,17 +109,17 @@ def random_packing(
     r = (die_radius - R) * np.sqrt(rng.uniform(0.0, 1.0, n))
     phi = rng.uniform(0.0, 2.0 * np.pi, n)
     z = rng.uniform(R, height - R)
-    x0 = np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
-    solution = minimize(
-        _overlap_energy,
-        x0.ravel(),
-        args=(R, die_radius, height, 2.0 * R.max()),
-        jac=True,
-        method="L-BFGS-B",
-        options={"maxiter": 20000, "gtol": 1e-12 * R.mean(), "ftol": 1e-15},
-    )
-    spheres = Spheres(solution.x.reshape(-1, 3), R, E, nu)
-    return Packing(spheres, die_radius, height)
+    x = np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+    if jammed:
+        x, height = jam(x, R, die_radius, height, overlap=overlap)
+    else:
+        x, worst = relax(x, R, die_radius, height, f_tol=1e-4 * overlap**1.5 * R.min())
+        if worst > overlap * R.min():
+            raise ValueError(
+                f"density: {density} is above the jamming density of this packing "
+                f"(overlaps of {worst / R.min():.2g} R_min remain); use jammed=True"
+            )
+    return Packing(Spheres(x, R, E, nu), die_radius, height)
 
 
 def _statistics(result, packing: Packing, walls, law: ContactLaw, height: float) -> dict:

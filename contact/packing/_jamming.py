@@ -6,14 +6,19 @@ whose overlaps are tiny: the nonlocal law has no equilibrium once the contacts a
 The protocol is the soft-sphere jamming of O'Hern et al. (2003), in the die:
 
 1. place the centres uniformly in the die at a loose density and remove the overlaps by
-   minimising the harmonic overlap energy :math:`U = \tfrac12\sum \xi^2` (walls included);
+   minimising the Hertz-like overlap energy :math:`U = \sum \tfrac25 f(\xi)\,\xi`,
+   :math:`f = \sqrt{R^*/R_\mathrm{min}}\,(\xi/R_\mathrm{min})^{3/2} R_\mathrm{min}`
+   (walls included, :math:`R^*` the effective radius);
 2. lower (or raise) the top punch, mapping the centres affinely in *z*, and minimise *U* again,
    until the height :math:`H_J` at which the minimum of *U* turns positive is bracketed;
 3. bisect the height until the largest overlap of the minimised state lies below
    ``overlap`` :math:`\times R_\mathrm{min}` while the state is still jammed.
 
-Minimisation is L-BFGS with the analytic gradient over a Verlet list of candidate pairs (pairs
-closer than a skin), rebuilt whenever a particle has moved half the skin.
+With the Hertz exponent and radius weighting the jammed state is, for particles of one
+material, a Hertz equilibrium up to a global force scale, so the first Newton solve of the
+packing only polishes it.  Minimisation is FIRE (Bitzek et al. 2006), compiled with numba,
+over a Verlet list of candidate pairs (pairs closer than a skin) rebuilt whenever a particle
+has moved half the skin.
 """
 
 from __future__ import annotations
@@ -24,9 +29,6 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 __all__ = ["jam", "relax"]
-
-# overlaps (relative to the smallest radius) below this count as none: the state is unjammed
-_ZERO_OVERLAP = 1.0e-7
 
 
 def _candidates(x: NDArray, R: NDArray, skin: float) -> tuple[NDArray, NDArray]:
@@ -40,38 +42,48 @@ def _candidates(x: NDArray, R: NDArray, skin: float) -> tuple[NDArray, NDArray]:
 
 
 @numba.njit(cache=True)
+def _hertz(xi, R_eff, R_min):
+    """Normalised Hertz force and energy of overlap ``xi`` (see :func:`relax`)."""
+    if xi <= 0.0:
+        return 0.0, 0.0
+    q = xi / R_min
+    w = np.sqrt(R_eff / R_min)
+    f = w * q * np.sqrt(q) * R_min
+    return f, 0.4 * f * xi
+
+
+@numba.njit(cache=True)
 def _forces(x, R, die_radius, height, i, j, F):
-    """Harmonic overlap forces :math:`-\\partial U/\\partial\\mathbf{x}` into ``F``; returns *U*."""
+    """Overlap forces into ``F`` (minus the gradient of *U*); returns *U*."""
     N = x.shape[0]
+    R_min = np.min(R)
     U = 0.0
     for k in range(N):
         F[k, 0] = 0.0
         F[k, 1] = 0.0
         F[k, 2] = 0.0
         r = np.hypot(x[k, 0], x[k, 1])
-        xi = R[k] + r - die_radius
-        if xi > 0.0 and r > 0.0:
-            U += 0.5 * xi * xi
-            F[k, 0] -= xi * x[k, 0] / r
-            F[k, 1] -= xi * x[k, 1] / r
-        xi = R[k] - x[k, 2]
-        if xi > 0.0:
-            U += 0.5 * xi * xi
-            F[k, 2] += xi
-        xi = x[k, 2] + R[k] - height
-        if xi > 0.0:
-            U += 0.5 * xi * xi
-            F[k, 2] -= xi
+        f, u = _hertz(R[k] + r - die_radius, R[k], R_min)
+        if r > 0.0:
+            U += u
+            F[k, 0] -= f * x[k, 0] / r
+            F[k, 1] -= f * x[k, 1] / r
+        f, u = _hertz(R[k] - x[k, 2], R[k], R_min)
+        U += u
+        F[k, 2] += f
+        f, u = _hertz(x[k, 2] + R[k] - height, R[k], R_min)
+        U += u
+        F[k, 2] -= f
     for m in range(i.shape[0]):
         a, b = i[m], j[m]
         d0 = x[b, 0] - x[a, 0]
         d1 = x[b, 1] - x[a, 1]
         d2 = x[b, 2] - x[a, 2]
         dist = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        xi = R[a] + R[b] - dist
-        if xi > 0.0 and dist > 0.0:
-            U += 0.5 * xi * xi
-            s = xi / dist
+        f, u = _hertz(R[a] + R[b] - dist, R[a] * R[b] / (R[a] + R[b]), R_min)
+        if f > 0.0 and dist > 0.0:
+            U += u
+            s = f / dist
             F[a, 0] -= s * d0
             F[a, 1] -= s * d1
             F[a, 2] -= s * d2
@@ -91,7 +103,7 @@ def _fire(x, R, die_radius, height, i, j, f_tol, max_move, max_steps):
     F = np.zeros((N, 3))
     v = np.zeros((N, 3))
     x0 = x.copy()
-    dt, dt_max, alpha, n_pos = 0.05, 0.3, 0.1, 0
+    dt, dt_max, alpha, n_pos = 0.02, 0.1, 0.1, 0
     for step in range(max_steps):
         _forces(x, R, die_radius, height, i, j, F)
         f_max = np.max(np.abs(F))
@@ -117,7 +129,9 @@ def _fire(x, R, die_radius, height, i, j, f_tol, max_move, max_steps):
             moved = 0.0
             for k in range(N):
                 d = np.sqrt(
-                    (x[k, 0] - x0[k, 0]) ** 2 + (x[k, 1] - x0[k, 1]) ** 2 + (x[k, 2] - x0[k, 2]) ** 2
+                    (x[k, 0] - x0[k, 0]) ** 2
+                    + (x[k, 1] - x0[k, 1]) ** 2
+                    + (x[k, 2] - x0[k, 2]) ** 2
                 )
                 moved = max(moved, d)
             if moved > max_move:
@@ -142,7 +156,7 @@ def relax(
     f_tol: float,
     max_steps: int = 200_000,
 ) -> tuple[NDArray, float]:
-    """Minimise the harmonic overlap energy from ``x`` (FIRE over a Verlet list).
+    """Minimise the overlap energy *U* from ``x`` (FIRE over a Verlet list).
 
     Parameters
     ----------
@@ -153,7 +167,7 @@ def relax(
     die_radius, height : float
         mm.
     f_tol : float
-        Stop once the largest force component (an overlap, mm) is below this.
+        Stop once the largest force component is below this (normalised force of *U*, mm).
     max_steps : int
         FIRE steps in all.
 
@@ -184,7 +198,7 @@ def jam(
     die_radius: float,
     height: float,
     *,
-    overlap: float = 1e-3,
+    overlap: float = 1e-2,
     max_bisections: int = 40,
 ) -> tuple[NDArray, float]:
     r"""Lower or raise the top punch from ``height`` until the packing just jams.
@@ -211,29 +225,33 @@ def jam(
 
     Notes
     -----
-    Jammed means that the minimised harmonic energy is positive: the largest overlap exceeds
-    :math:`10^{-7} R_\mathrm{min}`.  The result is jammed with largest overlap at most
-    ``overlap`` :math:`\times R_\mathrm{min}`; if ``max_bisections`` cannot reach it, the
-    jammed state with the smallest overlap found is returned.
+    Each state is minimised to a largest residual force (harmonic units: an overlap)
+    :math:`f_\mathrm{tol} = 10^{-3}\,` ``overlap`` :math:`R_\mathrm{min}`; it is jammed when its
+    largest overlap still exceeds :math:`10 f_\mathrm{tol}`, i.e. the minimum of *U* is
+    positive.  The result is jammed with largest overlap at most ``overlap``
+    :math:`\times R_\mathrm{min}`; if ``max_bisections`` cannot reach it, the jammed state with
+    the smallest overlap found is returned.
     """
     R_min = float(R.min())
+    f_tol = 1e-4 * overlap**1.5 * R_min
+    zero = 1e-2 * overlap * R_min
 
     def state(x_start, h_start, h):
         y = x_start.copy()
         y[:, 2] *= h / h_start
-        return relax(y, R, die_radius, h)
+        return relax(y, R, die_radius, h, f_tol=f_tol)
 
-    x_cur, worst = relax(x, R, die_radius, height)
+    x_cur, worst = relax(x, R, die_radius, height, f_tol=f_tol)
     h_cur = height
     factor = 0.98
     # bracket the jamming height: (free state, jammed state)
-    if worst > _ZERO_OVERLAP * R_min:
+    if worst > zero:
         jammed = (x_cur, h_cur, worst)
         while True:
             h_new = h_cur / factor
             x_cur, worst = state(x_cur, h_cur, h_new)
             h_cur = h_new
-            if worst <= _ZERO_OVERLAP * R_min:
+            if worst <= zero:
                 free = (x_cur, h_cur)
                 break
             jammed = (x_cur, h_cur, worst)
@@ -243,7 +261,7 @@ def jam(
             h_new = h_cur * factor
             x_cur, worst = state(x_cur, h_cur, h_new)
             h_cur = h_new
-            if worst > _ZERO_OVERLAP * R_min:
+            if worst > zero:
                 jammed = (x_cur, h_cur, worst)
                 break
             free = (x_cur, h_cur)
@@ -253,7 +271,7 @@ def jam(
             break
         h_mid = 0.5 * (free[1] + jammed[1])
         x_mid, worst = state(free[0], free[1], h_mid)
-        if worst > _ZERO_OVERLAP * R_min:
+        if worst > zero:
             jammed = (x_mid, h_mid, worst)
         else:
             free = (x_mid, h_mid)

@@ -12,7 +12,11 @@ law of every contact:
 (for Hertz :math:`P_c = P_1(\gamma_c)` is substituted and only :math:`\mathbf{r}` remains).
 They are solved by Newton's method with the analytic sparse Jacobian, a sparse LU solve, a
 trust region on the particle displacements and a backtracking line search on
-:math:`\|\mathbf{r}\|_2`.
+:math:`\|\mathbf{r}\|_2`.  A nonlocal step starts from the Hertz equilibrium of the same
+walls, with :math:`P_c = P_n(\gamma_c)` there (or the previous step's force where larger): the
+rearrangements of a packing happen in the Hertz solve, whose merit is the elastic energy, and
+the coupled nonlocal Newton iteration only adds the force redistribution through
+:math:`\gamma_\mathrm{NL}`, which it resolves in about ten iterations.
 
 Rattlers and floppy modes (particles without contacts, or frictionless directions without
 stiffness) make the Jacobian singular.  A shift :math:`-\mu\mathbf{I}` of the position block
@@ -347,13 +351,26 @@ def solve_step(
     system = _System(work, walls, law, margin)
     N3 = 3 * len(spheres)
     x = spheres.position.copy()
-    contacts = system.contacts(x)
     P = None
     if law.nonlocal_:
+        # the Hertz equilibrium of this step carries the rearrangements of the packing (an
+        # energy minimum, found robustly); the nonlocal iteration then starts from it
+        hertz = solve_step(
+            spheres,
+            walls,
+            ContactLaw("hertz"),
+            tol=tol,
+            max_iter=max_iter,
+            trust_radius=trust_radius,
+            margin=margin,
+        )
+        x = hertz.position.copy()
+    contacts = system.contacts(x)
+    if law.nonlocal_:
+        P = evaluate_law(contacts.gamma, contacts)[1]
         if previous is not None:
-            P = _carry_forces(previous.contacts, previous.force, contacts)
-        else:
-            P = evaluate_law(contacts.gamma, contacts)[1]
+            # forces of the previous step where they are larger (gamma_NL < 0 is rare)
+            P = np.maximum(P, _carry_forces(previous.contacts, previous.force, contacts))
     # Hertz is the gradient of the elastic energy; its decrease is the merit of the line search
     # (Armijo on -r.step), otherwise the norm of the residual.
     energy = (not law.nonlocal_) and law.terms == 1

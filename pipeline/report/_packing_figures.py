@@ -57,26 +57,48 @@ def _single_particle_figure(path: Path, configuration: str) -> dict:
     }
 
 
+_COMPACTION_LAWS = (
+    ("Hertz", ContactLaw("hertz"), "black", "--"),
+    ("nonlocal", ContactLaw("nonlocal"), "black", "-"),
+    ("nonlocal, 4-term + a'", ContactLaw("nonlocal", 4, True), "tab:blue", "-"),
+)
+
+
 def _compaction_figure(path: Path) -> dict:
-    packing = random_packing(40, density=0.6, seed=0)
-    ds = die_compaction(
-        packing, ContactLaw("hertz"), target_density=0.8, loading_steps=4, unloading_steps=2
-    )
+    packing = random_packing(30, seed=3)
     fig, ax = plt.subplots(figsize=(5, 3.6))
-    ax.plot(ds.relative_density, ds.punch_pressure_MPa, "o-", color="black", label="punch")
-    ax.plot(ds.relative_density, ds.wall_pressure_MPa, "s--", color="grey", label="die wall")
+    for label, law, colour, style in _COMPACTION_LAWS:
+        ds = die_compaction(packing, law, target_density=0.7, loading_steps=4, unloading_steps=0)
+        ax.plot(
+            ds.relative_density,
+            ds.punch_pressure_MPa,
+            "o",
+            ls=style,
+            color=colour,
+            label=f"{label}, punch",
+        )
+        ax.plot(
+            ds.relative_density,
+            ds.wall_pressure_MPa,
+            "s",
+            ls=style,
+            color=colour,
+            alpha=0.4,
+            label=f"{label}, die wall",
+        )
     ax.set(xlabel="relative density", ylabel="pressure (MPa)")
-    ax.legend(frameon=False)
+    ax.legend(frameon=False, fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return {
         "path": str(path),
-        "title": "Die compaction of a small random packing (Hertz)",
+        "title": "Die compaction of a small random packing: Hertz, nonlocal, corrected",
         "caption": f"{len(packing.spheres)} polydisperse spheres (106-355 µm, E = 1 GPa, ν = 0.3) "
-        "in a cylindrical die, compacted by the top punch and unloaded; punch and die-wall "
-        "pressure against relative density.  Only the Hertz law is shown: the nonlocal runs do "
-        "not yet start from this initial packing.",
+        "jammed in a cylindrical die and compacted by the top punch; punch (circles) and "
+        "die-wall (faint squares) pressure against relative density for the Hertz law "
+        "(dashed), the nonlocal law (black) and the nonlocal law with four curvature terms "
+        "and radius correction (blue).",
     }
 
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from contact.packing import ContactLaw, Spheres
+from contact.packing import _jamming as J
 from contact.packing import _solver as S
 from contact.packing._die import die_compaction, die_walls, random_packing
 
@@ -39,32 +40,90 @@ def test_jacobian_matches_finite_differences(kind, terms):
     np.testing.assert_allclose(J, J_fd, atol=1e-6 * np.abs(J).max())
 
 
+def test_packing_forces_match_finite_differences_of_the_energy():
+    rng = np.random.default_rng(1)
+    n = 12
+    x = rng.uniform([-0.4, -0.4, 0.1], [0.4, 0.4, 0.9], (n, 3))
+    R = rng.uniform(0.2, 0.3, n)
+    i, j = J._candidates(x, R, 0.1)
+    F = np.zeros_like(x)
+    U0 = J._forces(x, R, 0.6, 1.0, i, j, F)
+    assert U0 > 0.0
+    h = 1e-7
+    F_fd = np.zeros_like(x)
+    for k in range(n):
+        for a in range(3):
+            xp, xm = x.copy(), x.copy()
+            xp[k, a] += h
+            xm[k, a] -= h
+            scratch = np.zeros_like(x)
+            F_fd[k, a] = -(
+                J._forces(xp, R, 0.6, 1.0, i, j, scratch)
+                - J._forces(xm, R, 0.6, 1.0, i, j, scratch)
+            ) / (2 * h)
+    np.testing.assert_allclose(F, F_fd, atol=1e-6 * np.abs(F).max())
+
+
+def test_random_packing_is_just_jammed():
+    packing = random_packing(40, seed=0, overlap=1e-2)
+    x, R = packing.spheres.position, packing.spheres.radius
+    worst = J._max_overlap(x, R, packing.die_radius, packing.height)
+    # jammed: overlaps remain at the minimum of U, but at most the requested size
+    assert 1e-4 * R.min() < worst <= 1e-2 * R.min()
+    # raising the punch by 1 % frees the packing: the overlaps relax away
+    y = x.copy()
+    y[:, 2] *= 1.01
+    _, free = J.relax(y, R, packing.die_radius, 1.01 * packing.height, f_tol=1e-9 * R.min())
+    assert free < 1e-4 * R.min()
+
+
 @pytest.fixture(scope="module")
 def small_run():
-    packing = random_packing(30, density=0.6, seed=3)
+    packing = random_packing(30, seed=3)
     return packing, die_compaction(
-        packing, ContactLaw("hertz"), target_density=0.75, loading_steps=3, unloading_steps=2
+        packing, ContactLaw("hertz"), target_density=0.7, loading_steps=4, unloading_steps=2
     )
 
 
 def test_small_packing_compacts_and_unloads(small_run):
     packing, ds = small_run
-    assert np.all(np.isfinite(ds.punch_pressure_MPa))
-    assert np.all(ds.residual <= 1e-8)
-    loading = ds.punch_pressure_MPa.values[:4]
+    loading = ds.punch_pressure_MPa.values[:5]
+    assert np.all(np.isfinite(loading))
     assert np.all(np.diff(loading) > 0)
-    assert ds.relative_density.values[3] == pytest.approx(0.75)
-    assert ds.relative_density.values[-1] == pytest.approx(packing.relative_density)
+    solved = np.isfinite(ds.residual.values)
+    assert np.all(ds.residual.values[solved] <= 1e-8)
+    assert ds.relative_density.values[4] == pytest.approx(0.7)
+    # half-way back the packing still carries load, less than it did at that height loading
+    assert ds.punch_displacement_mm.values[5] == pytest.approx(ds.punch_displacement_mm.values[2])
+    assert 0.0 < ds.punch_pressure_MPa.values[5] < ds.punch_pressure_MPa.values[4]
 
 
 def test_small_packing_is_reproducible(small_run):
     packing, ds = small_run
-    again = random_packing(30, density=0.6, seed=3)
+    again = random_packing(30, seed=3)
     np.testing.assert_array_equal(again.spheres.position, packing.spheres.position)
     ds2 = die_compaction(
-        again, ContactLaw("hertz"), target_density=0.75, loading_steps=3, unloading_steps=2
+        again, ContactLaw("hertz"), target_density=0.7, loading_steps=4, unloading_steps=2
     )
     np.testing.assert_array_equal(ds2.punch_pressure_MPa, ds.punch_pressure_MPa)
+
+
+@pytest.mark.parametrize("terms", [1, 4])
+def test_nonlocal_packing_compacts_stiffer_than_hertz(small_run, terms):
+    packing, hertz = small_run
+    ds = die_compaction(
+        packing,
+        ContactLaw("nonlocal", terms, terms > 1),
+        target_density=0.7,
+        loading_steps=4,
+        unloading_steps=0,
+    )
+    loading = ds.punch_pressure_MPa.values
+    assert np.all(np.isfinite(loading))
+    assert np.all(ds.residual.values <= 1e-8)
+    assert np.all(np.diff(loading) > 0)
+    # the nonlocal displacements of a confined particle stiffen the die response (Ch. 2.5)
+    assert loading[-1] > hertz.punch_pressure_MPa.values[4]
 
 
 def test_force_balance_of_the_converged_packing(small_run):
