@@ -170,9 +170,10 @@ def survey_scan(
     rows, cols = np.arange(ny, dtype=float), np.arange(nx, dtype=float)
     for g in range(n_groups):
         z0, z1 = g * _RING_GROUP, min((g + 1) * _RING_GROUP, nz)
-        block = to_gray8(np.asarray(stack[z0:z1]))
         sums = np.zeros(ring_signals.shape[1])
-        for k, plane in enumerate(block):
+        for k in range(z1 - z0):
+            # One slice at a time: the survey's memory does not depend on the group size.
+            plane = to_gray8(np.asarray(stack[z0 + k]))
             mask = slice_mask(plane, threshold)
             area = int(mask.sum())
             areas[z0 + k] = area
@@ -308,7 +309,7 @@ def _joint_histogram(primary, score, mask, n_primary, n_score, n_threads):
     return local.sum(axis=0)
 
 
-def scan_histogram(stack, survey: ScanSurvey, settings: PreprocessSettings, *, slab: int = 8):
+def scan_histogram(stack, survey: ScanSurvey, settings: PreprocessSettings, *, slab: int = 4):
     """Pass 2: joint histogram ``H[smoothed level, unsmoothed level]`` inside the mask.
 
     Returns
@@ -530,7 +531,7 @@ def segment_scan(
     description: str | None = None,
     tessellation: Mapping | None = None,
     labels_out: np.ndarray | None = None,
-    slab: int = 8,
+    slab: int = 4,
     compression_level: int = 1,
 ) -> Segmentation:
     """Pass 3: classify every voxel, write labels and count phases.
