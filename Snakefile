@@ -1,4 +1,5 @@
-# compax workflow: mechanical tests -> per-cycle metrics -> comparison report.
+# compax workflow: mechanical tests -> per-cycle metrics -> calibration; micro-CT scans ->
+# segmentation -> radial tessellation -> scan comparison; contact-law curves; comparison report.
 # Thin by design: load and validate the configuration, then include one rule file per stage.
 from pathlib import Path
 
@@ -39,6 +40,7 @@ CONFIG_FILES = [
 
 include: "pipeline/rules/tests.smk"
 include: "pipeline/rules/calibration.smk"
+include: "pipeline/rules/ct.smk"
 include: "pipeline/rules/contact.smk"
 include: "pipeline/rules/report.smk"
 

@@ -34,6 +34,40 @@ calibration:                         # Ch. 5.4, 6.2; quick demo settings (librar
     sobol_samples: 32                # power of 2; 32*(12+2) model runs
     sobol_range: 0.2                 # Sobol: uniform +-20 % around the calibrated values
 
+ct:                                  # micro-CT (Ch. 4.5-4.6)
+  drop_top: 2                        # slices dropped at the start of the stack (thesis: 68)
+  drop_bottom: 2                     # ... and at the end (thesis: 70)
+  method: unsmoothed-al              # aluminium on unsmoothed gray values; "smoothed" = CT-Analyser
+  targets: truth                     # mass_balance (weight, V = V_VOI h/h_VOI) or truth (phantoms)
+  state_order: [virgin_before, virgin_after, aged_before, aged_after]
+  preprocess:
+    smoothing_sigma_vox: 1.0         # 3D Gaussian sigma (voxels), same for every scan of a specimen
+    ring_removal: true
+    cupping_correction: true
+  tessellation:                      # thesis: 3 discs, 20 sectors, 0.6 mm rings to 12 mm;
+    n_discs: 3                       # scaled down here for the small demo phantoms
+    n_sectors: 10
+    ring_width_mm: 0.05
+    r_max_mm: 0.4                    # a whole multiple of ring_width_mm
+  comparison:
+    n_boot: 2000                     # bootstrap resamples over sectors
+    alpha: 0.05                      # false discovery rate (Benjamini-Hochberg)
+  phantoms:                          # demo only: synthetic scans written by rule ct_phantom
+    85-15-05-virgin-before:
+      shape: [28, 100, 100]
+      diameter_mm: 0.85
+      sucrose_size_um: [40, 90]
+      seed: 1
+      noise_seed: 1
+      core_enrichment: 0.0
+    85-15-05-virgin-after:           # same specimen after loading: sucrose enriched at the core
+      shape: [28, 100, 100]
+      diameter_mm: 0.85
+      sucrose_size_um: [40, 90]
+      seed: 1
+      noise_seed: 2
+      core_enrichment: 0.15
+
 synthetic:                           # `compax demo-data`: the bundled synthetic dataset
   out_dir: resources/demo
   seed: 20201

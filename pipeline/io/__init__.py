@@ -10,6 +10,7 @@ from pipeline.io._provenance import (
     write_netcdf_atomic,
     write_text_atomic,
 )
+from pipeline.io.ct_stack import CTStack, open_stack
 from pipeline.io.mechanical import (
     RawTest,
     read_nominal,
@@ -21,6 +22,8 @@ from pipeline.io.mechanical import (
 )
 
 __all__ = [
+    "CTStack",
+    "open_stack",
     "RawTest",
     "read_nominal",
     "read_test_file",

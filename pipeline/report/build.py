@@ -16,6 +16,7 @@ from pipeline.config import WorkflowConfig
 from pipeline.io import atomic_directory, provenance, sha256, write_text_atomic
 from pipeline.report import _figures as figures
 from pipeline.report._calibration import calibration_context
+from pipeline.report._ct import ct_context
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 
@@ -53,6 +54,7 @@ def build_report(cfg: WorkflowConfig, results: str | Path, out_dir: str | Path) 
         context["contact_figures"] = _figure_folder(results / "contact", tmp / "figures")
         context["packing_figures"] = _figure_folder(results / "packing", tmp / "figures")
         context["calibration"] = calibration_context(results, tmp / "figures")
+        context["ct"] = ct_context(cfg, results, tmp / "figures")
         template = jinja2.Environment(
             loader=jinja2.FileSystemLoader(TEMPLATES), autoescape=True
         ).get_template("index.html")

@@ -7,6 +7,7 @@ rule report:
         contact=rules.contact_figures.output,
         packing=rules.packing_figures.output,
         calibration=rules.calibration.input,
+        ct=rules.ct_all.input,
         curves=expand(f"{RESULTS}/tests/{{test}}/curve.nc", test=TESTS.index),
         sheets=CONFIG_FILES,
     output:

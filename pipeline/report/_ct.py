@@ -1,0 +1,99 @@
+"""Micro-CT section of the comparison report (thesis Ch. 4.5–4.6, Table 4.7, Figs 4.17–4.33)."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pandas as pd
+
+from pipeline.config import WorkflowConfig
+
+PHASES = ("pore", "binder", "sucrose", "aluminium")
+
+
+def ct_context(cfg: WorkflowConfig, results: Path, fig_dir: Path) -> list[dict] | None:
+    """Per specimen with scans: threshold tables, pictures and radial comparisons.
+
+    Copies the PNG files of ``results/ct`` into ``fig_dir`` (the report stays
+    self-contained) and returns what ``_ct.html`` renders, or ``None`` without scans.
+    """
+    ct_dir = results / "ct"
+    if not len(cfg.scans) or not ct_dir.exists():
+        return None
+    specimens = []
+    for specimen_id, scans in cfg.scans.groupby("specimen_id", sort=True):
+        entries = []
+        for scan_id, row in scans.iterrows():
+            folder = ct_dir / scan_id
+            table = pd.read_csv(folder / "thresholds.csv", comment="#")
+            entries.append(
+                {
+                    "scan_id": scan_id,
+                    "state": row["state"],
+                    "table": _threshold_table(table),
+                    "figures": [
+                        _copy(folder / f"{name}.png", fig_dir, f"ct_{scan_id}_{name}.png")
+                        for name in ("histogram", "axial", "transverse")
+                    ],
+                }
+            )
+        comparison = ct_dir / "specimens" / specimen_id
+        differences = pd.read_csv(comparison / "differences.csv", comment="#")
+        specimens.append(
+            {
+                "specimen_id": specimen_id,
+                "scans": entries,
+                "profiles": [
+                    _copy(
+                        comparison / "figures" / f"{p}.png", fig_dir, f"ct_{specimen_id}_{p}.png"
+                    )
+                    for p in PHASES
+                    if (comparison / "figures" / f"{p}.png").exists()
+                ],
+                "significant": _significant_table(differences),
+            }
+        )
+    return specimens
+
+
+def _copy(source: Path, fig_dir: Path, name: str) -> str:
+    shutil.copy(source, fig_dir / name)
+    return f"figures/{name}"
+
+
+def _threshold_table(table: pd.DataFrame) -> str:
+    """Table 4.7's layout: target (measured) and achieved fractions with the ranges."""
+    shown = pd.DataFrame(
+        {
+            "component": table["phase"],
+            "classified on": table["gray_value"],
+            "target VF (%)": 100.0 * table["target_fraction"],
+            "CT VF (%)": 100.0 * table["achieved_fraction"],
+            "8-bit range": table["range_8bit"],
+        }
+    )
+    return shown.to_html(index=False, border=0, classes="table", float_format="{:.4f}".format)
+
+
+def _significant_table(differences: pd.DataFrame) -> str | None:
+    """Number of rings per disc and phase whose change exceeds scan-to-scan noise."""
+    if differences.empty:
+        return None
+    counts = (
+        differences.assign(n=1)
+        .groupby(["before", "after", "phase", "disc"], sort=False)
+        .agg(rings=("n", "sum"), significant=("significant", "sum"))
+        .reset_index()
+    )
+    counts["significant rings"] = (
+        counts["significant"].astype(int).astype(str) + " / " + (counts["rings"].astype(str))
+    )
+    table = counts.pivot_table(
+        index=["before", "after", "phase"],
+        columns="disc",
+        values="significant rings",
+        aggfunc="first",
+    )
+    table.columns = [f"disc {int(c) + 1}" for c in table.columns]
+    return table.reset_index().to_html(index=False, border=0, classes="table")
