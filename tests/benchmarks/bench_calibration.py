@@ -24,7 +24,8 @@ from mechanics import presets
 from mechanics.calibration import IdentifiabilityWarning, calibrate, synthetic_tests
 from pipeline.cyclic import reduce_cycles
 
-LEVELS = {"85-00": (0.09, 0.05), "85-15": (0.16, 0.08), "85-30": (0.15, 0.10)}
+# the levels of the fitted virgin cyclic tests (Figs 4.12a, c, e; Ch. 6.2)
+LEVELS = {"85-00": (0.09, 0.05), "85-15": (0.16, 0.08), "85-30": (0.09, 0.06)}
 OPTIONS = {"strain_step": 1e-3}
 
 
