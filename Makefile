@@ -25,9 +25,10 @@ demo: setup
 test: setup
 	$(BIN)/python -m pytest
 
+# Every benchmark runs, even after one misses its target; the exit status says if any did.
 bench: setup
-	@set -e; for script in tests/benchmarks/bench_*.py; do \
-		echo "== $$script"; $(BIN)/python $$script; done
+	@status=0; for script in tests/benchmarks/bench_*.py; do \
+		echo "== $$script"; $(BIN)/python $$script || status=1; done; exit $$status
 
 lint: setup
 	$(BIN)/ruff check .
