@@ -247,7 +247,8 @@ def calibration_context(results_dir: Path, fig_dir: Path) -> dict | None:
 def _parameter_table(tables: dict[str, pd.DataFrame]) -> str:
     """One row per parameter (Table 6.1 order), one column per formulation."""
     order: list[tuple[str, str]] = []
-    for table in tables.values():
+    # the formulation with the most branches first, so its groups set the order
+    for table in sorted(tables.values(), key=len, reverse=True):
         for group, symbol in zip(table["group"], table["symbol"], strict=True):
             if (group, symbol) not in order:
                 order.append((group, symbol))

@@ -141,3 +141,33 @@ def test_bad_input_names_the_file(workdir, calibrated):
     with pytest.raises(InputError, match="calibration result not found"):
         _compax(["validate-calibration", "--formulation", "85-15", "--calibration",
                  "missing.json", *base])  # fmt: skip
+
+
+def test_parameter_table_keeps_table_6_1_order_across_formulations():
+    """A formulation with fewer branches (85-00: N = 2) must not push branch 3 to the end."""
+    from pipeline.report._calibration import _parameter_table
+
+    def table(n_branches):
+        groups = [("Elastic branch", "mu_1")]
+        groups += [(f"Endochronic branch {j}", f"gamma_{j}") for j in range(1, n_branches + 1)]
+        groups += [("Material scale function", "c"), ("Mismatch", "eps_o")]
+        return pd.DataFrame(
+            {
+                "group": [g for g, _ in groups],
+                "symbol": [s for _, s in groups],
+                "value": 1.0,
+                "stderr": 0.1,
+            }
+        )
+
+    html = _parameter_table({"85-00": table(2), "85-15": table(3)})
+    positions = [
+        html.index(f"<td>{g}</td>")
+        for g in (
+            "Endochronic branch 2",
+            "Endochronic branch 3",
+            "Material scale function",
+            "Mismatch",
+        )
+    ]
+    assert positions == sorted(positions)
