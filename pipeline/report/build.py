@@ -73,6 +73,7 @@ def _context(cfg: WorkflowConfig, tests_dir: Path, fig_dir: Path) -> dict[str, A
     cyclic_ids = tests.index[tests["kind"] == "cyclic"].tolist()
     cycles = {t: _read_csv(tests_dir / t / "cycles.csv") for t in cyclic_ids}
 
+    rows = summary.set_index("test_id")
     sections = []
     for formulation in sorted(set(formulation_of.values())):
         ids = [t for t in tests.index if formulation_of[t] == formulation]
@@ -107,7 +108,6 @@ def _context(cfg: WorkflowConfig, tests_dir: Path, fig_dir: Path) -> dict[str, A
                     "(Figs 4.13–4.14).",
                 )
             )
-        rows = summary.set_index("test_id")
         mono = [t for t in ids if tests.loc[t, "kind"] == "monotonic"]
         unload = [t for t in ids if tests.loc[t, "kind"] == "loading_unloading"]
         level_row = levels[levels["formulation"] == formulation].iloc[0].to_dict()
