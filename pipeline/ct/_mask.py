@@ -135,3 +135,203 @@ def _refine_band(plane, inner, outer, b, threshold):
 def touches_border(mask: np.ndarray) -> bool:
     """Whether a slice mask reaches the edge of the field of view."""
     return bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+
+
+# ------------------------------------------------------------------ streamed survey
+@numba.njit(cache=True, parallel=True)
+def survey_planes(raw, scale, b, rho, n_rho, want_rings):
+    """Block means (coarse grid) and ring-profile sums of every slice of a slab.
+
+    One read of the raw slab (uint8 or uint16, ``scale`` to the 8-bit scale) gives the
+    ``b × b`` block means the mask starts from and the sums of gray values per rotation
+    radius bin (``ring_profile_sums``), so the survey touches every voxel once.
+    """
+    n, ny, nx = raw.shape
+    cy, cx = ny // b, nx // b
+    coarse = np.zeros((n, cy, cx), dtype=np.float32)
+    sums = np.zeros((n, n_rho))
+    inv = np.float32(scale / (b * b))
+    for k in numba.prange(n):
+        for y in range(ny):
+            i = y // b
+            for x in range(nx):
+                v = raw[k, y, x]
+                if want_rings:
+                    sums[k, rho[y, x]] += v * scale
+                if i < cy and x < cx * b:
+                    coarse[k, i, x // b] += v
+        for i in range(cy):
+            for j in range(cx):
+                coarse[k, i, j] *= inv
+    return coarse, sums
+
+
+@numba.njit(cache=True, nogil=True)
+def _band_inside(plane, scale, inner, outer, b, threshold, y, x, ny, nx):
+    i, j = y // b, x // b
+    if inner[i, j]:
+        return True
+    if not outer[i, j]:
+        return False
+    total = 0.0
+    count = 0
+    for dy in range(-1, 2):
+        for dx in range(-1, 2):
+            yy, xx = y + dy, x + dx
+            if 0 <= yy < ny and 0 <= xx < nx:
+                total += plane[yy, xx] * scale
+                count += 1
+    return total > threshold * count
+
+
+@numba.njit(cache=True, nogil=True)
+def _row_runs(plane, scale, inner, outer, b, threshold, y, starts, stops, n0, fill):
+    """Runs of one full-resolution row (counted, or written from index ``n0``)."""
+    ny, nx = plane.shape
+    cy, cx = inner.shape
+    n = 0
+    if y // b >= cy:
+        return 0
+    run_start = -1
+    for j in range(cx):
+        x0 = j * b
+        if inner[y // b, j]:
+            if run_start < 0:
+                run_start = x0
+        elif outer[y // b, j]:
+            for x in range(x0, x0 + b):
+                inside = _band_inside(plane, scale, inner, outer, b, threshold, y, x, ny, nx)
+                if inside and run_start < 0:
+                    run_start = x
+                elif not inside and run_start >= 0:
+                    if fill:
+                        starts[n0 + n], stops[n0 + n] = run_start, x
+                    n += 1
+                    run_start = -1
+        elif run_start >= 0:
+            if fill:
+                starts[n0 + n], stops[n0 + n] = run_start, x0
+            n += 1
+            run_start = -1
+    if run_start >= 0:
+        if fill:
+            starts[n0 + n], stops[n0 + n] = run_start, cx * b
+        n += 1
+    return n
+
+
+@numba.njit(cache=True, nogil=True)
+def band_runs(plane, scale, inner, outer, b, threshold):
+    """Row runs of the full-resolution mask: coarse interior plus the refined band.
+
+    Equals :func:`_refine_band` (a pixel of a boundary cell is inside when the mean of its
+    3 × 3 neighbourhood exceeds the threshold) but visits whole coarse cells and only
+    tests the pixels of the band, and returns ``(counts per row, starts, stops)``.
+    """
+    ny = plane.shape[0]
+    counts = np.zeros(ny, dtype=np.int64)
+    dummy = np.zeros(1, dtype=np.int32)
+    for y in range(ny):
+        counts[y] = _row_runs(plane, scale, inner, outer, b, threshold, y, dummy, dummy, 0, False)
+    total = counts.sum()
+    starts = np.empty(total, dtype=np.int32)
+    stops = np.empty(total, dtype=np.int32)
+    n0 = 0
+    for y in range(ny):
+        _row_runs(plane, scale, inner, outer, b, threshold, y, starts, stops, n0, True)
+        n0 += counts[y]
+    return counts, starts, stops
+
+
+@numba.njit(cache=True, nogil=True)
+def mask_runs(mask):
+    """Row runs ``(counts per row, starts, stops)`` of a 2D boolean mask."""
+    ny, nx = mask.shape
+    counts = np.zeros(ny, dtype=np.int64)
+    for y in range(ny):
+        previous = False
+        for x in range(nx):
+            if mask[y, x] and not previous:
+                counts[y] += 1
+            previous = mask[y, x]
+    starts = np.empty(counts.sum(), dtype=np.int32)
+    stops = np.empty(counts.sum(), dtype=np.int32)
+    n = 0
+    for y in range(ny):
+        previous = False
+        for x in range(nx):
+            if mask[y, x] and not previous:
+                starts[n] = x
+            if previous and not mask[y, x]:
+                stops[n] = x
+                n += 1
+            previous = mask[y, x]
+        if previous:
+            stops[n] = nx
+            n += 1
+    return counts, starts, stops
+
+
+def coarse_body(coarse: np.ndarray, threshold: float, closing_vox: int = 2) -> np.ndarray:
+    """Specimen body on the grid ``coarse``: the steps of :func:`slice_mask` before refining."""
+    material = ndimage.binary_opening(coarse > threshold)
+    labels, n = ndimage.label(material)
+    if n == 0:
+        return np.zeros(coarse.shape, dtype=bool)
+    sizes = np.bincount(labels.ravel())
+    sizes[0] = 0
+    body = labels == int(np.argmax(sizes))
+    if closing_vox > 0:
+        pad = closing_vox + 1
+        body = np.pad(body, pad)
+        body = ndimage.binary_closing(body, ndimage.generate_binary_structure(2, 1), closing_vox)
+        body = body[pad:-pad, pad:-pad]
+    return ndimage.binary_fill_holes(body)
+
+
+def plane_runs(plane_raw: np.ndarray, coarse: np.ndarray | None, scale: float, threshold: float):
+    """Mask of one raw slice as row runs (same mask as :func:`slice_mask`).
+
+    ``coarse`` is the block-mean grid from :func:`survey_planes` (``None`` for slices
+    small enough to be masked at full resolution).
+    """
+    b = _coarse_factor(plane_raw.shape)
+    if b == 1:
+        return mask_runs(slice_mask(plane_raw.astype(np.float32) * np.float32(scale), threshold))
+    body = coarse_body(coarse, threshold)
+    inner = ndimage.binary_erosion(body)
+    outer = ndimage.binary_dilation(body)
+    return band_runs(np.ascontiguousarray(plane_raw), scale, inner, outer, b, threshold)
+
+
+class MaskRuns:
+    """Specimen masks of a whole stack as row runs (compressed sparse rows).
+
+    Row ``y`` of slice ``z`` is inside on ``starts[i] <= x < stops[i]`` for
+    ``offsets[z·Y + y] <= i < offsets[z·Y + y + 1]``: about 20 bytes per row, so the
+    mask of a 6 Gvox scan takes tens of MB and is computed once.
+    """
+
+    def __init__(self, shape, row_counts, starts, stops):
+        self.shape = tuple(int(s) for s in shape)
+        self.offsets = np.zeros(row_counts.size + 1, dtype=np.int64)
+        np.cumsum(row_counts, out=self.offsets[1:])
+        self.starts = np.ascontiguousarray(starts, dtype=np.int32)
+        self.stops = np.ascontiguousarray(stops, dtype=np.int32)
+
+    def rows(self, z0: int, z1: int):
+        """``(offsets, starts, stops)`` of slices z0 … z1 − 1, offsets starting at 0."""
+        ny = self.shape[1]
+        off = self.offsets[z0 * ny : z1 * ny + 1]
+        a, c = off[0], off[-1]
+        return off - a, self.starts[a:c], self.stops[a:c]
+
+    def slice(self, z: int) -> np.ndarray:
+        """Boolean mask of slice ``z``."""
+        ny, nx = self.shape[1:]
+        out = np.zeros((ny, nx), dtype=bool)
+        off, starts, stops = self.rows(z, z + 1)
+        for y in range(ny):
+            for i in range(off[y], off[y + 1]):
+                out[y, starts[i] : stops[i]] = True
+        return out

@@ -229,6 +229,14 @@ def fit_cupping(
     return float(coef[1])
 
 
+def gaussian_weights(sigma_vox: float) -> np.ndarray:
+    """Normalised 1D Gaussian weights truncated at 4σ (as scipy.ndimage.gaussian_filter)."""
+    radius = int(_TRUNCATE * sigma_vox + 0.5)
+    x = np.arange(-radius, radius + 1, dtype=np.float64)
+    weights = np.exp(-0.5 * (x / sigma_vox) ** 2)
+    return (weights / weights.sum()).astype(np.float32)
+
+
 def gaussian_smooth(
     block: np.ndarray, sigma_vox: float, keep: tuple[int, int] | None = None
 ) -> np.ndarray:
@@ -248,10 +256,7 @@ def gaussian_smooth(
     z0, z1 = (0, block.shape[0]) if keep is None else keep
     if sigma_vox <= 0:
         return block[z0:z1]
-    radius = int(_TRUNCATE * sigma_vox + 0.5)
-    x = np.arange(-radius, radius + 1, dtype=np.float64)
-    weights = np.exp(-0.5 * (x / sigma_vox) ** 2)
-    weights = (weights / weights.sum()).astype(np.float32)
+    weights = gaussian_weights(sigma_vox)
     data = np.ascontiguousarray(block, dtype=np.float32)
     along_z = np.empty((z1 - z0, *data.shape[1:]), dtype=np.float32)
     _convolve_z(data, weights, along_z, z0)

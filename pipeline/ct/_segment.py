@@ -1,13 +1,18 @@
 """Streamed four-phase segmentation of a scan (thesis Ch. 4.5, Figs 4.16–4.18).
 
-Three passes over the stack, each slab by slab with a halo, so memory does not grow
-with the stack:
+Three passes over the stack, chunk by chunk (32 slices with a halo), so memory does not
+grow with the stack:
 
-1. survey: air threshold, specimen mask per slice (V_VOI, axis), ring profiles, cupping;
-2. histogram: preprocess and accumulate the joint histogram of the smoothed gray value
-   (1/16 gray level) and the unsmoothed corrected gray value inside the mask;
-3. labelling: preprocess again, classify against the fraction-constrained thresholds,
-   write the label stack, count phases, feed the tessellation and keep picture slices.
+1. survey: air threshold, specimen mask per slice (kept as row runs: V_VOI, axis), ring
+   profiles, cupping;
+2. histogram: correct and smooth, accumulate the joint histogram of the smoothed gray
+   value (1/16 gray level) and the unsmoothed corrected gray value inside the mask;
+3. labelling: correct and smooth again, classify against the fraction-constrained
+   thresholds, write the label stack, count phases and tessellation elements, keep the
+   picture slices.
+
+Passes 2 and 3 are one fused kernel each (:mod:`pipeline.ct._stream`); their chunks are
+independent and run on a ``dask.distributed`` cluster when a client is given.
 
 Aluminium (25 µm, ≈ 2.5 voxels) is smeared by partial volume and smoothing, so by
 default it is classified on the *unsmoothed* corrected gray value (its fraction still
@@ -19,6 +24,7 @@ the smoothed volume as CT-Analyser did.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,28 +32,26 @@ import numba
 import numpy as np
 
 from pipeline._errors import InputError
-from pipeline.ct._mask import air_threshold, slice_mask, touches_border
+from pipeline.ct._mask import MaskRuns, _coarse_factor, air_threshold, plane_runs, survey_planes
 from pipeline.ct._preprocess import (
     PreprocessSettings,
-    correct_slice,
-    cupping_offset,
     fit_cupping,
-    gaussian_smooth,
-    ring_profile_sums,
     ring_signal,
     rotation_radius,
     to_gray8,
 )
+from pipeline.ct._stream import (
+    CHUNK,
+    N_PRIMARY,
+    N_SCORE,
+    PRIMARY_LEVELS_PER_GRAY,
+    ChunkEngine,
+    ElementMaps,
+)
 from pipeline.ct._tessellation import PHASES, SpecimenAxis, TessellationAccumulator, fit_axis
 from pipeline.ct._thresholds import FractionThresholds, GrayHistogram, fraction_thresholds
-from pipeline.ct._thresholds import _splitmix as splitmix
 
-PRIMARY_LEVELS_PER_GRAY = 16
-"""Quantisation of the smoothed gray value: 1/16 of an 8-bit gray level."""
-_N_PRIMARY = 256 * PRIMARY_LEVELS_PER_GRAY
-_N_SCORE = 256
-_SALT_AL, _SALT_MAIN = 1, 2
-_RING_GROUP = 32
+_N_PRIMARY, _N_SCORE = N_PRIMARY, N_SCORE
 _BORDER_TOLERANCE = 0.02
 METHODS = ("unsmoothed-al", "smoothed")
 
@@ -102,6 +106,8 @@ class ScanSurvey:
     cupping_coefficient : float
         b of the cupping model (gray levels).
     voxel_size_mm : float
+    mask : MaskRuns
+        Specimen mask of every slice (row runs).
     """
 
     air_threshold: float
@@ -112,6 +118,7 @@ class ScanSurvey:
     ring_signals: np.ndarray
     cupping_coefficient: float
     voxel_size_mm: float
+    mask: MaskRuns | None = None
 
     @property
     def v_voi_mm3(self) -> float:
@@ -140,8 +147,13 @@ def survey_scan(
     *,
     cupping_coefficient: float | None = None,
     n_samples: int = 12,
+    progress: bool | None = None,
 ) -> ScanSurvey:
     """Pass 1: air threshold, slice masks, axis, ring signals and cupping of a stack.
+
+    Every slice is read once: one fused kernel gives its block-mean grid and ring-profile
+    sums, the mask is built on the grid, refined at full resolution in the boundary band
+    and kept as row runs (:class:`MaskRuns`) for the later passes.
 
     Parameters
     ----------
@@ -150,6 +162,8 @@ def survey_scan(
     cupping_coefficient : float, optional
         Use this cupping coefficient instead of fitting it (e.g. the value of the first
         scan of the specimen, so that all its scans get the same correction).
+    progress : bool, optional
+        Show a progress bar (default: when stderr is a terminal).
 
     Raises
     ------
@@ -158,35 +172,43 @@ def survey_scan(
         slices.
     """
     nz, ny, nx = stack.shape
+    dtype = np.dtype(getattr(stack, "dtype", np.asarray(stack[0]).dtype))
+    if dtype not in (np.uint8, np.uint16):
+        raise InputError(f"gray values: expected uint8 or uint16, got {dtype}")
+    scale = 1.0 if dtype == np.uint8 else 1.0 / 256.0
     samples = np.unique(np.linspace(0, nz - 1, min(nz, n_samples)).round().astype(int))
     sample_planes = np.stack([to_gray8(np.asarray(stack[int(z)])) for z in samples])
     threshold = air_threshold(sample_planes)
     rho = rotation_radius((ny, nx), settings.rotation_center_yx)
-    n_groups = -(-nz // _RING_GROUP)
-    ring_signals = np.zeros((n_groups, int(rho.max()) + 1), dtype=np.float32)
+    n_rho = int(rho.max()) + 1
+    b = _coarse_factor((ny, nx))
+    n_groups = -(-nz // CHUNK)
+    ring_signals = np.zeros((n_groups, n_rho), dtype=np.float32)
+    row_counts = np.zeros(nz * ny, dtype=np.int64)
+    all_starts, all_stops = [], []
     areas = np.zeros(nz, dtype=np.int64)
     centroids = np.full((nz, 2), np.nan)
     border = 0
-    rows, cols = np.arange(ny, dtype=float), np.arange(nx, dtype=float)
-    for g in range(n_groups):
-        z0, z1 = g * _RING_GROUP, min((g + 1) * _RING_GROUP, nz)
-        sums = np.zeros(ring_signals.shape[1])
-        for k in range(z1 - z0):
-            # One slice at a time: the survey's memory does not depend on the group size.
-            plane = to_gray8(np.asarray(stack[z0 + k]))
-            mask = slice_mask(plane, threshold)
-            area = int(mask.sum())
-            areas[z0 + k] = area
-            if area:
-                centroids[z0 + k] = (
-                    mask.sum(axis=1) @ rows / area,
-                    mask.sum(axis=0) @ cols / area,
-                )
-                border += touches_border(mask)
+    with ThreadPoolExecutor(numba.get_num_threads()) as pool:
+        for g in _progress(range(n_groups), "survey", progress):
+            z0, z1 = g * CHUNK, min((g + 1) * CHUNK, nz)
+            raw = np.ascontiguousarray(stack[z0:z1])
+            coarse, sums = survey_planes(raw, scale, b, rho, n_rho, settings.ring_removal)
+            runs = list(
+                pool.map(plane_runs, raw, coarse, [scale] * (z1 - z0), [threshold] * (z1 - z0))
+            )
+            for k, (counts, starts, stops) in enumerate(runs):
+                z = z0 + k
+                row_counts[z * ny : (z + 1) * ny] = counts
+                all_starts.append(starts)
+                all_stops.append(stops)
+                area, cy, cx, edge = _run_moments(counts, starts, stops, nx)
+                areas[z] = area
+                if area:
+                    centroids[z] = (cy, cx)
+                    border += edge
             if settings.ring_removal:
-                sums += ring_profile_sums(plane, rho)
-        if settings.ring_removal:
-            ring_signals[g] = ring_signal(sums, z1 - z0, rho, settings)
+                ring_signals[g] = ring_signal(sums.sum(axis=0), z1 - z0, rho, settings)
     if not areas.any():
         raise InputError(
             f"specimen mask is empty (air threshold {threshold:.1f}): expected a specimen "
@@ -199,13 +221,14 @@ def survey_scan(
             "expected the whole cross-section inside the image (specimen off-centre?)",
             getattr(stack, "path", None),
         )
+    mask = MaskRuns(stack.shape, row_counts, np.concatenate(all_starts), np.concatenate(all_stops))
     axis = fit_axis(centroids)
     radius = float(np.sqrt(np.median(areas[areas > 0]) / np.pi))
     if cupping_coefficient is None:
         cupping_coefficient = 0.0
         if settings.cupping_correction:
             planes = _ring_corrected(sample_planes, samples, ring_signals, rho)
-            masks = np.stack([slice_mask(p, threshold) for p in sample_planes])
+            masks = np.stack([mask.slice(int(z)) for z in samples])
             centers = np.array([axis.at(z) for z in samples])
             cupping_coefficient = fit_cupping(planes, masks, centers, radius)
     return ScanSurvey(
@@ -217,115 +240,76 @@ def survey_scan(
         ring_signals=ring_signals,
         cupping_coefficient=float(cupping_coefficient) if settings.cupping_correction else 0.0,
         voxel_size_mm=float(getattr(stack, "voxel_size_mm", np.nan)),
+        mask=mask,
+    )
+
+
+@numba.njit(cache=True)
+def _run_moments(counts, starts, stops, nx):
+    """Area, centroid (row, column) and whether a slice's runs touch the image edge."""
+    area = 0
+    sy = 0.0
+    sx = 0.0
+    edge = False
+    i = 0
+    ny = counts.size
+    for y in range(ny):
+        for _ in range(counts[y]):
+            n = stops[i] - starts[i]
+            area += n
+            sy += y * n
+            sx += 0.5 * (starts[i] + stops[i] - 1) * n
+            if y == 0 or y == ny - 1 or starts[i] == 0 or stops[i] == nx:
+                edge = True
+            i += 1
+    if area == 0:
+        return 0, np.nan, np.nan, False
+    return area, sy / area, sx / area, edge
+
+
+def _progress(iterable, what: str, enabled: bool | None):
+    from tqdm.auto import tqdm
+
+    return tqdm(
+        iterable, desc=f"CT {what}", unit="chunk", disable=None if enabled is None else not enabled
     )
 
 
 def _ring_corrected(block, z_indices, ring_signals, rho) -> np.ndarray:
     out = block.copy()
     for k, z in enumerate(z_indices):
-        out[k] -= ring_signals[int(z) // _RING_GROUP][rho]
+        out[k] -= ring_signals[int(z) // CHUNK][rho]
     return out
 
 
-class _Preprocessor:
-    """Pure per-slab preprocessing with cached per-slice maps."""
-
-    def __init__(self, stack, survey: ScanSurvey, settings: PreprocessSettings):
-        self.stack, self.survey, self.settings = stack, survey, settings
-        ny, nx = stack.shape[1:]
-        self.rho = rotation_radius((ny, nx), settings.rotation_center_yx)
-        self._cup_center = None
-        self._cup = None
-        self._no_cup = np.zeros((1, 1), dtype=np.float32)
-
-    def _cupping(self, z: int) -> np.ndarray | None:
-        if not self.settings.cupping_correction or self.survey.cupping_coefficient == 0.0:
-            return None
-        center = np.array(self.survey.axis.at(z))
-        if self._cup_center is None or np.max(np.abs(center - self._cup_center)) > 0.25:
-            self._cup_center = center
-            self._cup = cupping_offset(
-                self.stack.shape[1:],
-                tuple(center),
-                self.survey.radius_vox,
-                self.survey.cupping_coefficient,
-            )
-        return self._cup
-
-    def slab(self, z0: int, z1: int):
-        """Smoothed, unsmoothed (corrected) gray values and mask of slices z0 … z1 − 1."""
-        nz = self.stack.shape[0]
-        halo = self.settings.halo if self.settings.smoothing_sigma_vox > 0 else 0
-        h0, h1 = max(z0 - halo, 0), min(z1 + halo, nz)
-        raw = to_gray8(np.asarray(self.stack[h0:h1]))
-        masks = np.stack(
-            [slice_mask(raw[z - h0], self.survey.air_threshold) for z in range(z0, z1)]
-        )
-        corrected = raw
-        no_rings = np.zeros(self.survey.ring_signals.shape[1], dtype=np.float32)
-        for k in range(h1 - h0):
-            z = h0 + k
-            ring = self.survey.ring_signals[z // _RING_GROUP]
-            cup = self._cupping(z)
-            correct_slice(
-                corrected[k],
-                self.rho,
-                ring if self.settings.ring_removal else no_rings,
-                self._no_cup if cup is None else cup,
-                cup is not None,
-            )
-        own = (z0 - h0, z1 - h0)
-        smoothed = gaussian_smooth(corrected, self.settings.smoothing_sigma_vox, keep=own)
-        return smoothed, corrected[own[0] : own[1]], masks
+def _chunks(nz: int) -> list[tuple[int, int]]:
+    return [(z0, min(z0 + CHUNK, nz)) for z0 in range(0, nz, CHUNK)]
 
 
-@numba.njit(cache=True, parallel=True)
-def _quantise(smoothed, unsmoothed):
-    """Smoothed value in 1/16 gray levels (uint16) and unsmoothed gray level (uint8)."""
-    nz, ny, nx = smoothed.shape
-    primary = np.empty((nz, ny, nx), dtype=np.uint16)
-    score = np.empty((nz, ny, nx), dtype=np.uint8)
-    top_p = float(_N_PRIMARY - 1)
-    for z in numba.prange(nz):
-        for y in range(ny):
-            for x in range(nx):
-                p = np.rint(smoothed[z, y, x] * PRIMARY_LEVELS_PER_GRAY)
-                primary[z, y, x] = np.uint16(min(max(p, 0.0), top_p))
-                s = np.rint(unsmoothed[z, y, x])
-                score[z, y, x] = np.uint8(min(max(s, 0.0), 255.0))
-    return primary, score
-
-
-@numba.njit(cache=True, parallel=True)
-def _joint_histogram(primary, score, mask, n_primary, n_score, n_threads):
-    nz = primary.shape[0]
-    local = np.zeros((n_threads, n_primary, n_score), dtype=np.int64)
-    for t in numba.prange(n_threads):
-        for z in range(t, nz, n_threads):
-            for y in range(primary.shape[1]):
-                for x in range(primary.shape[2]):
-                    if mask[z, y, x]:
-                        local[t, primary[z, y, x], score[z, y, x]] += 1
-    return local.sum(axis=0)
-
-
-def scan_histogram(stack, survey: ScanSurvey, settings: PreprocessSettings, *, slab: int = 4):
+def scan_histogram(
+    stack, survey: ScanSurvey, settings: PreprocessSettings, *, client=None, progress=None
+):
     """Pass 2: joint histogram ``H[smoothed level, unsmoothed level]`` inside the mask.
+
+    Parameters
+    ----------
+    client : dask.distributed.Client, optional
+        Run the chunks as tasks on this cluster (see :mod:`pipeline.ct._distributed`).
 
     Returns
     -------
     (4096, 256) int64 ndarray
         Smoothed gray value in 1/16 gray levels × unsmoothed gray value in gray levels.
     """
-    pre = _Preprocessor(stack, survey, settings)
+    engine = ChunkEngine(stack, survey, settings)
+    chunks = _chunks(stack.shape[0])
+    if client is not None:
+        from pipeline.ct._distributed import histogram_on_cluster
+
+        return histogram_on_cluster(client, engine, chunks)
     hist = np.zeros((_N_PRIMARY, _N_SCORE), dtype=np.int64)
-    for z0 in range(0, stack.shape[0], slab):
-        z1 = min(z0 + slab, stack.shape[0])
-        smoothed, unsmoothed, masks = pre.slab(z0, z1)
-        primary, score = _quantise(smoothed, unsmoothed)
-        hist += _joint_histogram(
-            primary, score, masks, _N_PRIMARY, _N_SCORE, numba.get_num_threads()
-        )
+    for z0, z1 in _progress(chunks, "histogram", progress):
+        hist += engine.histogram(z0, z1)
     return hist
 
 
@@ -457,45 +441,6 @@ def scan_thresholds(
     return ScanThresholds(method, main, al, targets)
 
 
-@numba.njit(cache=True, parallel=True)
-def _classify(primary, score, mask, start, keys, al_key, use_al):
-    nz, ny, nx = primary.shape
-    out = np.zeros((nz, ny, nx), dtype=np.uint8)
-    n_keys = keys.shape[0]
-    salt_al = np.uint64(1)
-    salt_main = np.uint64(2)
-    for z in numba.prange(nz):
-        for y in range(ny):
-            for x in range(nx):
-                if not mask[z, y, x]:
-                    continue
-                p = float(primary[z, y, x])
-                s = float(score[z, y, x])
-                index = start + np.uint64((z * ny + y) * nx + x)
-                if use_al:
-                    if s > al_key[0] or (
-                        s == al_key[0]
-                        and (
-                            p > al_key[1]
-                            or (p == al_key[1] and splitmix(index, salt_al) >= al_key[2])
-                        )
-                    ):
-                        out[z, y, x] = 4
-                        continue
-                phase = 1
-                for k in range(n_keys):
-                    kp, ks = keys[k, 0], keys[k, 1]
-                    if p > kp or (
-                        p == kp
-                        and (s > ks or (s == ks and splitmix(index, salt_main) >= keys[k, 2]))
-                    ):
-                        phase += 1
-                    else:
-                        break
-                out[z, y, x] = phase
-    return out
-
-
 @dataclass
 class Segmentation:
     """Pass-3 result.
@@ -531,10 +476,10 @@ def segment_scan(
     description: str | None = None,
     tessellation: Mapping | None = None,
     labels_out: np.ndarray | None = None,
-    slab: int = 4,
-    compression_level: int = 1,
+    client=None,
+    progress: bool | None = None,
 ) -> Segmentation:
-    """Pass 3: classify every voxel, write labels and count phases.
+    """Pass 3: classify every voxel, write labels, count phases and tessellation elements.
 
     Parameters
     ----------
@@ -542,79 +487,112 @@ def segment_scan(
         From :func:`pipeline.io.ct_stack.open_stack`, :func:`survey_scan`,
         :func:`scan_thresholds`.
     labels_path : path, optional
-        Write the labels as a tiled, zlib-compressed BigTIFF (one page per slice).
+        Write the labels: a ``.zarr`` folder (Blosc-zstd, chunks of 32 slices × 512²;
+        fast) or a ``.tif`` (tiled, zlib-compressed BigTIFF, one page per slice).
     description : str, optional
-        TIFF ImageDescription of the first page (provenance JSON).
+        Provenance text stored with the labels (zarr attribute ``provenance`` or the
+        TIFF ImageDescription of the first page).
     tessellation : mapping, optional
-        Keyword arguments of :class:`TessellationAccumulator` (geometry); the
-        tessellation is then accumulated in the same pass.
+        Geometry keywords of :func:`radial_tessellation` (``n_discs``, ``n_sectors``,
+        ``ring_width_mm``, ``r_max_mm``); the tessellation is counted in the same pass.
     labels_out : (Z, Y, X) uint8 ndarray, optional
         Also store the labels here (small stacks, tests).
+    client : dask.distributed.Client, optional
+        Run the chunks as tasks on this cluster (labels must then go to a ``.zarr``).
     """
-    import tifffile
+    from pipeline.io.ct_labels import label_writer
 
     nz, ny, nx = stack.shape
-    pre = _Preprocessor(stack, survey, settings)
+    engine = ChunkEngine(stack, survey, settings)
     keys = np.array(thresholds.main.keys, dtype=np.float64).reshape(-1, 3)
     use_al = thresholds.aluminium is not None
     al_key = np.array(thresholds.aluminium.keys[0] if use_al else (np.inf,) * 3)
-    counts = np.zeros(5, dtype=np.int64)
-    axial_labels = np.zeros((nz, ny), dtype=np.uint8)
-    axial_gray = np.zeros((nz, ny), dtype=np.float32)
-    disc_middles = {int((2 * d + 1) * nz // 6) for d in range(3)}
-    transverse = {}
-    accumulator = None
+    accumulator, geometry = None, None
     if tessellation is not None:
         accumulator = TessellationAccumulator(
             stack.shape, survey.voxel_size_mm, survey.axis, **dict(tessellation)
         )
-    writer = None
-    if labels_path is not None:
-        writer = tifffile.TiffWriter(labels_path, bigtiff=True)
-    try:
-        for z0 in range(0, nz, slab):
-            z1 = min(z0 + slab, nz)
-            smoothed, unsmoothed, masks = pre.slab(z0, z1)
-            primary, score = _quantise(smoothed, unsmoothed)
-            labels = _classify(
-                primary, score, masks, np.uint64(z0 * ny * nx), keys, al_key, use_al
+        geometry = ElementMaps(
+            stack.shape,
+            survey.voxel_size_mm,
+            survey.axis,
+            n_discs=accumulator.n_discs,
+            n_sectors=accumulator.n_sectors,
+            ring_width_mm=accumulator.ring_width_mm,
+            r_max_mm=accumulator.n_rings * accumulator.ring_width_mm,
+        )
+    pictures = _Pictures(stack.shape, survey)
+    counts = np.zeros(5, dtype=np.int64)
+    chunks = _chunks(nz)
+    with label_writer(labels_path, stack.shape, description) as writer:
+        if client is not None:
+            from pipeline.ct._distributed import labels_on_cluster
+
+            results = labels_on_cluster(
+                client, engine, chunks, keys, al_key, use_al, geometry, writer, pictures
             )
-            counts += np.bincount(labels.ravel(), minlength=5)[:5]
-            for k, z in enumerate(range(z0, z1)):
-                column = int(round(survey.axis.at(z)[1]))
-                axial_labels[z] = labels[k, :, column]
-                axial_gray[z] = smoothed[k, :, column]
-                if z in disc_middles:
-                    transverse[z] = (labels[k].copy(), smoothed[k].copy())
+        else:
+            results = (
+                _label_chunk(engine, z0, z1, keys, al_key, use_al, geometry, writer, pictures)
+                for z0, z1 in chunks
+            )
+        for (z0, z1), result in zip(chunks, _progress(results, "labels", progress), strict=True):
+            chunk_counts, tess, picked, labels = result
+            counts += chunk_counts
             if accumulator is not None:
-                accumulator.add(z0, labels)
+                accumulator.counts += tess
+            pictures.merge(picked)
             if labels_out is not None:
                 labels_out[z0:z1] = labels
-            if writer is not None:
-                for k, plane in enumerate(labels):
-                    writer.write(
-                        plane,
-                        compression="zlib",
-                        compressionargs={"level": compression_level},
-                        tile=(256, 256) if min(ny, nx) >= 256 else None,
-                        description=description if z0 + k == 0 else None,
-                        metadata=None,
-                        maxworkers=2,
-                        contiguous=False,
-                    )
-    finally:
-        if writer is not None:
-            writer.close()
     inside = counts[1:].sum()
     achieved = dict(zip(PHASES, (counts[1:] / inside).tolist(), strict=True))
     return Segmentation(
         counts=counts,
         achieved=achieved,
-        axial_labels=axial_labels,
-        axial_gray=axial_gray,
-        transverse=dict(sorted(transverse.items())),
+        axial_labels=pictures.axial_labels,
+        axial_gray=pictures.axial_gray,
+        transverse=dict(sorted(pictures.transverse.items())),
         tessellation=None if accumulator is None else accumulator.dataset(),
     )
+
+
+def _label_chunk(engine, z0, z1, keys, al_key, use_al, geometry, writer, pictures, keep=True):
+    """Label one chunk, write it and pick its picture slices (also run on dask workers)."""
+    labels, tess, prepared = engine.labels(z0, z1, keys, al_key, use_al, geometry)
+    if writer is not None:
+        writer.write(z0, labels)
+    counts = np.bincount(labels.ravel(), minlength=5)[:5].astype(np.int64)
+    picked = pictures.pick(engine, z0, labels, prepared)
+    return counts, tess, picked, (labels if keep else None)
+
+
+class _Pictures:
+    """Central section along the height (Figs 4.21–4.22) and transverse slices."""
+
+    def __init__(self, shape, survey: ScanSurvey):
+        nz, ny, _ = shape
+        self.axis = survey.axis
+        self.axial_labels = np.zeros((nz, ny), dtype=np.uint8)
+        self.axial_gray = np.zeros((nz, ny), dtype=np.float32)
+        self.disc_middles = {int((2 * d + 1) * nz // 6) for d in range(3)}
+        self.transverse: dict = {}
+
+    def pick(self, engine, z0, labels, prepared) -> dict:
+        picked = {"z0": z0, "axial_labels": [], "axial_gray": [], "transverse": {}}
+        for k in range(labels.shape[0]):
+            z = z0 + k
+            column = int(round(self.axis.at(z)[1]))
+            picked["axial_labels"].append(labels[k, :, column].copy())
+            picked["axial_gray"].append(engine.corrected(prepared, k)[:, column])
+            if z in self.disc_middles:
+                picked["transverse"][z] = (labels[k].copy(), engine.smoothed(prepared, k))
+        return picked
+
+    def merge(self, picked: dict) -> None:
+        z0, n = picked["z0"], len(picked["axial_labels"])
+        self.axial_labels[z0 : z0 + n] = picked["axial_labels"]
+        self.axial_gray[z0 : z0 + n] = picked["axial_gray"]
+        self.transverse.update(picked["transverse"])
 
 
 def phase_scores(predicted: np.ndarray, truth: np.ndarray):

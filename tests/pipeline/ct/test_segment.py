@@ -108,9 +108,15 @@ def test_ring_removal_reduces_rings(tmp_path, small_labels, small_spec):
             ring_removal=removal, smoothing_sigma_vox=0.0, cupping_correction=False
         )
         survey = survey_scan(stack, settings)
-        from pipeline.ct._segment import _Preprocessor
+        from pipeline.ct._stream import ChunkEngine
 
-        _, unsmoothed, _ = _Preprocessor(stack, survey, settings).slab(0, stack.shape[0])
+        engine = ChunkEngine(stack, survey, settings)
+        unsmoothed = np.stack(
+            [
+                engine.corrected(engine._prepare(z, z + 1), 0)
+                for z in range(stack.shape[0])
+            ]
+        )
         error = np.sqrt(np.mean((unsmoothed - clean)[inside] ** 2))
         if not removal:
             raw_error = error

@@ -1,0 +1,414 @@
+"""Fused streaming kernels of the micro-CT pipeline: correct, smooth, histogram or label.
+
+A scan is processed in chunks of :data:`CHUNK` slices (one ring-artifact group), each read
+with a halo of the Gaussian kernel radius. Every chunk is independent given the survey,
+so chunks run one after another on this machine or as tasks of a ``dask.distributed``
+cluster (:mod:`pipeline.ct._distributed`) with the same result.
+
+Why fused: on a 6 Gvox stack the cost is memory traffic, not arithmetic. The corrections
+are additive, :math:`g_c = g + c_j(y, x)` with the ring and cupping map :math:`c_j` of
+ring group :math:`j`, and the Gaussian is linear with unit weight, so
+
+.. math:: G * g_c = G * g + \\sum_k w_k\\,(G_{yx} * c_{j(z+k)})
+
+— the smoothed maps :math:`G_{yx} * c_j` are computed once per group and the volume
+itself is smoothed straight from the raw uint8/uint16 slices, row band by row band in
+cache-sized buffers; the smoothed value is quantised, then either counted in the joint
+histogram or classified, written and counted per tessellation element in the same loop.
+No float copy of the volume is ever made.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from pipeline.ct._preprocess import (
+    PreprocessSettings,
+    _convolve_yx,
+    cupping_offset,
+    gaussian_weights,
+    rotation_radius,
+)
+from pipeline.ct._tessellation import _element_map
+from pipeline.ct._thresholds import _splitmix
+
+CHUNK = 32
+"""Slices per chunk: one ring-artifact group, the z size of a label chunk."""
+PRIMARY_LEVELS_PER_GRAY = 16
+N_PRIMARY = 256 * PRIMARY_LEVELS_PER_GRAY
+N_SCORE = 256
+_BAND = 32
+_CENTER_TOLERANCE_VOX = 0.25
+
+
+@numba.njit(cache=True)
+def _clamp(i, lo, hi):
+    return min(max(i, lo), hi)
+
+
+@numba.njit(cache=True, parallel=True, fastmath=True)
+def fused_chunk(
+    raw,
+    scale,
+    w,
+    first,
+    n_out,
+    cmaps,
+    smaps,
+    own_map,
+    mix_index,
+    mix_weight,
+    offsets,
+    starts,
+    stops,
+    mode,
+    hist,
+    keys,
+    al_key,
+    use_al,
+    start_index,
+    labels,
+    emaps,
+    emap_index,
+    disc,
+    tess,
+):
+    """Smooth ``n_out`` slices of ``raw`` from index ``first``; histogram or classify.
+
+    ``mode == 0`` adds ``hist[thread, smoothed level, unsmoothed level]``; ``mode == 1``
+    writes ``labels`` and adds ``tess[thread, disc, element, label]``. Only voxels inside
+    the mask runs are visited. The classification is that of the fraction-constrained
+    keys (see :func:`pipeline.ct._segment.scan_thresholds`), ties broken by the voxel's
+    global index hash.
+    """
+    nzr, ny, nx = raw.shape
+    r = (w.size - 1) // 2
+    top_p = float(N_PRIMARY - 1)
+    n_keys = keys.shape[0]
+    n_bands = (ny + _BAND - 1) // _BAND
+    wz = w * np.float32(scale)
+    salt_al = np.uint64(1)
+    salt_main = np.uint64(2)
+    for band in numba.prange(n_bands):
+        t = numba.get_thread_id()
+        y0 = band * _BAND
+        y1 = min(y0 + _BAND, ny)
+        ya = max(y0 - r, 0)
+        yb = min(y1 + r, ny)
+        zc = np.empty((yb - ya, nx), dtype=np.float32)
+        row = np.empty(nx + 2 * r, dtype=np.float32)
+        xs = np.empty(nx, dtype=np.float32)
+        for k in range(n_out):
+            zr = first + k
+            # Columns the runs of this band need (with the kernel radius); none: skip.
+            xa, xb = nx, 0
+            for y in range(y0, y1):
+                i0, i1 = offsets[k * ny + y], offsets[k * ny + y + 1]
+                if i1 > i0:
+                    xa = min(xa, starts[i0])
+                    xb = max(xb, stops[i1 - 1])
+            if xb <= xa:
+                continue
+            xa, xb = max(xa - r, 0), min(xb + r, nx)
+            # z: 1D convolution of the raw rows of the band (edge-replicated).
+            for yy in range(ya, yb):
+                acc = zc[yy - ya]
+                for x in range(xa, xb):
+                    acc[x] = 0.0
+                for kk in range(-r, r + 1):
+                    src = raw[_clamp(zr + kk, 0, nzr - 1), yy]
+                    wk = wz[kk + r]
+                    for x in range(xa, xb):
+                        acc[x] += wk * src[x]
+            m0, m1 = mix_index[k, 0], mix_index[k, 1]
+            a0, a1 = mix_weight[k, 0], mix_weight[k, 1]
+            j = own_map[k]
+            for y in range(y0, y1):
+                i0, i1 = offsets[k * ny + y], offsets[k * ny + y + 1]
+                if i0 == i1:
+                    continue
+                # y: into the padded row buffer, over the columns of this row's runs.
+                ra, rb = max(starts[i0] - r, 0), min(stops[i1 - 1] + r, nx)
+                for x in range(ra, rb):
+                    row[x + r] = 0.0
+                for kk in range(-r, r + 1):
+                    src = zc[_clamp(y + kk, 0, ny - 1) - ya]
+                    wk = w[kk + r]
+                    for x in range(ra, rb):
+                        row[x + r] += wk * src[x]
+                if ra == 0:
+                    for x in range(r):
+                        row[x] = row[r]
+                if rb == nx:
+                    for x in range(r):
+                        row[nx + r + x] = row[nx + r - 1]
+                for i in range(i0, i1):
+                    x0, x1 = starts[i], stops[i]
+                    # x: only over the run.
+                    for x in range(x0, x1):
+                        xs[x] = 0.0
+                    for kk in range(2 * r + 1):
+                        wk = w[kk]
+                        for x in range(x0, x1):
+                            xs[x] += wk * row[x + kk]
+                    for x in range(x0, x1):
+                        s = xs[x] + a0 * smaps[m0, y, x] + a1 * smaps[m1, y, x]
+                        u = raw[zr, y, x] * scale + cmaps[j, y, x]
+                        p = min(max(np.rint(s * PRIMARY_LEVELS_PER_GRAY), 0.0), top_p)
+                        q = min(max(np.rint(u), 0.0), 255.0)
+                        if mode == 0:
+                            hist[t, int(p), int(q)] += 1
+                            continue
+                        index = start_index + np.uint64((k * ny + y) * nx + x)
+                        phase = 1
+                        if use_al and (
+                            q > al_key[0]
+                            or (
+                                q == al_key[0]
+                                and (
+                                    p > al_key[1]
+                                    or (p == al_key[1] and _splitmix(index, salt_al) >= al_key[2])
+                                )
+                            )
+                        ):
+                            phase = 4
+                        else:
+                            for n in range(n_keys):
+                                kp, ks = keys[n, 0], keys[n, 1]
+                                if p > kp or (
+                                    p == kp
+                                    and (
+                                        q > ks
+                                        or (q == ks and _splitmix(index, salt_main) >= keys[n, 2])
+                                    )
+                                ):
+                                    phase += 1
+                                else:
+                                    break
+                        labels[k, y, x] = phase
+                        e = emaps[emap_index[k], y, x]
+                        if e >= 0:
+                            tess[t, disc[k], e, phase] += 1
+
+
+class ChunkEngine:
+    """Per-chunk work of a scan: everything a chunk needs is derived from the survey.
+
+    Parameters
+    ----------
+    stack : CTStack or (Z, Y, X) uint8/uint16 array-like
+    survey : pipeline.ct.ScanSurvey
+    settings : PreprocessSettings
+
+    The engine is picklable (it holds the stack reader and the survey), so that a
+    ``dask.distributed`` worker can run :meth:`histogram` and :meth:`labels` itself.
+    """
+
+    def __init__(self, stack, survey, settings: PreprocessSettings):
+        self.stack, self.survey, self.settings = stack, survey, settings
+        dtype = np.dtype(getattr(stack, "dtype", np.uint8))
+        self.scale = 1.0 if dtype == np.uint8 else 1.0 / 256.0
+        self.shape = tuple(int(s) for s in stack.shape)
+        sigma = settings.smoothing_sigma_vox
+        self.weights = gaussian_weights(sigma) if sigma > 0 else np.ones(1, dtype=np.float32)
+        self.halo = (self.weights.size - 1) // 2
+        self._maps: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._rho = None
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_maps"], state["_rho"] = {}, None
+        return state
+
+    # ---------------------------------------------------------------- corrections
+    @property
+    def rho(self) -> np.ndarray:
+        if self._rho is None:
+            self._rho = rotation_radius(self.shape[1:], self.settings.rotation_center_yx)
+        return self._rho
+
+    def group_center(self, group: int) -> tuple[float, float]:
+        """Axis position at the middle slice of a ring group (cupping map centre)."""
+        nz = self.shape[0]
+        z_mid = 0.5 * (group * CHUNK + min((group + 1) * CHUNK, nz) - 1)
+        return self.survey.axis.at(z_mid)
+
+    def correction_maps(self, group: int) -> tuple[np.ndarray, np.ndarray]:
+        """Additive correction ``c_j`` of ring group ``j`` and its yx-smoothed map."""
+        if group in self._maps:
+            return self._maps[group]
+        ny, nx = self.shape[1:]
+        c = np.zeros((1, ny, nx), dtype=np.float32)
+        if self.settings.ring_removal:
+            c[0] -= self.survey.ring_signals[group][self.rho]
+        coef = self.survey.cupping_coefficient
+        if self.settings.cupping_correction and coef != 0.0:
+            c[0] += cupping_offset(
+                (ny, nx), self.group_center(group), self.survey.radius_vox, coef
+            )
+        if self.halo:
+            s = np.empty_like(c)
+            _convolve_yx(c, self.weights, s)
+        else:
+            s = c
+        if len(self._maps) >= 3:
+            self._maps.pop(min(self._maps))
+        self._maps[group] = (c[0], s[0])
+        return self._maps[group]
+
+    def _prepare(self, z0: int, z1: int):
+        nz = self.shape[0]
+        h0, h1 = max(z0 - self.halo, 0), min(z1 + self.halo, nz)
+        raw = np.ascontiguousarray(self.stack[h0:h1])
+        groups = list(range(h0 // CHUNK, (h1 - 1) // CHUNK + 1))
+        local = {g: n for n, g in enumerate(groups)}
+        maps = [self.correction_maps(g) for g in groups]
+        cmaps = np.stack([m[0] for m in maps])
+        smaps = np.stack([m[1] for m in maps])
+        n_out = z1 - z0
+        own = np.array([local[z // CHUNK] for z in range(z0, z1)], dtype=np.int64)
+        mix_index = np.zeros((n_out, 2), dtype=np.int64)
+        mix_weight = np.zeros((n_out, 2), dtype=np.float32)
+        r = self.halo
+        for k, z in enumerate(range(z0, z1)):
+            share: dict[int, float] = {}
+            for kk in range(-r, r + 1):
+                g = local[min(max(z + kk, 0), nz - 1) // CHUNK]
+                share[g] = share.get(g, 0.0) + float(self.weights[kk + r])
+            if len(share) > 2:
+                raise ValueError("ring groups must be longer than the Gaussian kernel")
+            for n, (g, a) in enumerate(sorted(share.items())):
+                mix_index[k, n], mix_weight[k, n] = g, a
+        off, starts, stops = self.survey.mask.rows(z0, z1)
+        return raw, z0 - h0, n_out, cmaps, smaps, own, mix_index, mix_weight, off, starts, stops
+
+    # ---------------------------------------------------------------- chunk work
+    def histogram(self, z0: int, z1: int) -> np.ndarray:
+        """Joint histogram (smoothed level × unsmoothed level) of slices z0 … z1 − 1."""
+        prepared = self._prepare(z0, z1)
+        n_threads = numba.get_num_threads()
+        hist = np.zeros((n_threads, N_PRIMARY, N_SCORE), dtype=np.int64)
+        dummy3 = np.zeros((1, 1, 1), dtype=np.uint8)
+        fused_chunk(
+            prepared[0],
+            self.scale,
+            self.weights,
+            *prepared[1:],
+            0,
+            hist,
+            np.zeros((0, 3)),
+            np.zeros(3),
+            False,
+            np.uint64(0),
+            dummy3,
+            np.zeros((1, 1, 1), dtype=np.int16),
+            np.zeros(prepared[2], dtype=np.int64),
+            np.zeros(prepared[2], dtype=np.int64),
+            np.zeros((1, 1, 1, 5), dtype=np.int64),
+        )
+        return hist.sum(axis=0)
+
+    def labels(self, z0: int, z1: int, keys, al_key, use_al: bool, geometry=None):
+        """Labels of slices z0 … z1 − 1 and their per-element counts.
+
+        Returns
+        -------
+        labels : (z1 − z0, Y, X) uint8 ndarray
+        tess : (n_discs, n_elements, 5) int64 ndarray or None
+            Voxels per label in every tessellation element (label 0 not counted).
+        raw : the chunk's raw slices with halo, and the index of z0 in it
+        """
+        prepared = self._prepare(z0, z1)
+        n_out = prepared[2]
+        ny, nx = self.shape[1:]
+        labels = np.zeros((n_out, ny, nx), dtype=np.uint8)
+        n_threads = numba.get_num_threads()
+        if geometry is None:
+            emaps = np.full((1, ny, nx), -1, dtype=np.int16)
+            emap_index = np.zeros(n_out, dtype=np.int64)
+            disc = np.zeros(n_out, dtype=np.int64)
+            tess = np.zeros((n_threads, 1, 1, 5), dtype=np.int64)
+        else:
+            emaps, emap_index = geometry.maps(z0, z1)
+            disc = geometry.disc_of_slice[z0:z1]
+            tess = np.zeros((n_threads, geometry.n_discs, geometry.n_elements, 5), dtype=np.int64)
+        fused_chunk(
+            prepared[0],
+            self.scale,
+            self.weights,
+            *prepared[1:],
+            1,
+            np.zeros((1, 1, 1), dtype=np.int64),
+            np.ascontiguousarray(keys, dtype=np.float64).reshape(-1, 3),
+            np.ascontiguousarray(al_key, dtype=np.float64),
+            bool(use_al),
+            np.uint64(z0 * ny * nx),
+            labels,
+            emaps,
+            emap_index,
+            disc,
+            tess,
+        )
+        return labels, (None if geometry is None else tess.sum(axis=0)), prepared
+
+    def corrected(self, prepared, k: int) -> np.ndarray:
+        """Unsmoothed corrected gray values of output slice ``k`` of a prepared chunk."""
+        raw, first, _, cmaps, _, own = prepared[:6]
+        return raw[first + k].astype(np.float32) * np.float32(self.scale) + cmaps[own[k]]
+
+    def smoothed(self, prepared, k: int) -> np.ndarray:
+        """Smoothed corrected gray values of output slice ``k`` (for pictures)."""
+        from pipeline.ct._preprocess import gaussian_smooth
+
+        raw, first, _, _, smaps, _, mix_index, mix_weight = prepared[:8]
+        block = raw.astype(np.float32) * np.float32(self.scale)
+        out = gaussian_smooth(
+            block, self.settings.smoothing_sigma_vox, keep=(first + k, first + k + 1)
+        )[0]
+        return (
+            out
+            + mix_weight[k, 0] * smaps[mix_index[k, 0]]
+            + mix_weight[k, 1] * smaps[mix_index[k, 1]]
+        )
+
+
+class ElementMaps:
+    """Tessellation element maps along a (tilted) axis, one per run of slices.
+
+    A map is shared by consecutive slices while the axis moves less than 0.25 voxel;
+    the runs are fixed by the axis alone, so every chunking gives the same maps.
+    """
+
+    def __init__(self, shape, voxel_size_mm, axis, *, n_discs, n_sectors, ring_width_mm, r_max_mm):
+        self.shape = tuple(int(s) for s in shape)
+        nz = self.shape[0]
+        self.axis = axis
+        self.n_discs, self.n_sectors = int(n_discs), int(n_sectors)
+        self.n_rings = int(round(r_max_mm / ring_width_mm))
+        self.n_elements = self.n_sectors * self.n_rings
+        self.w = ring_width_mm / voxel_size_mm
+        slope = max(abs(axis.slope_yx[0]), abs(axis.slope_yx[1]))
+        self.run = nz if slope == 0 else max(1, int(_CENTER_TOLERANCE_VOX / slope))
+        self.disc_of_slice = (np.arange(nz) * self.n_discs // nz).astype(np.int64)
+        self._cache: dict[int, np.ndarray] = {}
+
+    def _map(self, run: int) -> np.ndarray:
+        if run not in self._cache:
+            nz, ny, nx = self.shape
+            z_mid = 0.5 * (run * self.run + min((run + 1) * self.run, nz) - 1)
+            cy, cx = self.axis.at(z_mid)
+            sy, sx = self.axis.slope_yx
+            m = _element_map(ny, nx, cy, cx, sy, sx, self.w, self.n_rings, self.n_sectors)
+            if len(self._cache) >= 2:
+                self._cache.pop(min(self._cache))
+            self._cache[run] = m.astype(np.int16)
+        return self._cache[run]
+
+    def maps(self, z0: int, z1: int):
+        """Stacked maps of slices z0 … z1 − 1 and the map index of each slice."""
+        runs = sorted({z // self.run for z in range(z0, z1)})
+        local = {g: n for n, g in enumerate(runs)}
+        stacked = np.stack([self._map(g) for g in runs])
+        index = np.array([local[z // self.run] for z in range(z0, z1)], dtype=np.int64)
+        return stacked, index
