@@ -160,7 +160,16 @@ def _register_segment(subparsers) -> None:
         type=float,
         help="use this cupping coefficient (e.g. the first scan's) instead of fitting",
     )
-    p.add_argument("--labels", required=True, help="output label stack (.tif)")
+    p.add_argument(
+        "--labels",
+        required=True,
+        help="output label volume: a .zarr folder (fast, chunked) or a .tif (tiled BigTIFF)",
+    )
+    p.add_argument(
+        "--scheduler",
+        help="run the chunked passes on this dask.distributed scheduler (address, e.g. "
+        "tcp://host:8786, or 'local' for a LocalCluster on this machine)",
+    )
     p.add_argument("--thresholds", required=True, help="output Table 4.7-like CSV")
     p.add_argument("--summary", required=True, help="output JSON summary")
     p.add_argument("--histogram-png", required=True)
@@ -204,6 +213,17 @@ def _targets(args, v_voi_mm3: float, h_voi_mm: float) -> tuple[dict, dict]:
     return fractions, record
 
 
+def _dask_client(address: str | None):
+    """A dask.distributed client for ``--scheduler`` (None: run the chunks in process)."""
+    if not address:
+        return None
+    from distributed import Client, LocalCluster
+
+    if address == "local":
+        return Client(LocalCluster(n_workers=2, threads_per_worker=1, processes=True))
+    return Client(address)
+
+
 def ct_segment(args: argparse.Namespace) -> int:
     from pipeline.ct._pictures import save_histogram_png, save_slices_png
     from pipeline.ct._preprocess import PreprocessSettings
@@ -215,7 +235,8 @@ def ct_segment(args: argparse.Namespace) -> int:
         survey_scan,
     )
     from pipeline.io import atomic_path, provenance, write_csv_atomic, write_json_atomic
-    from pipeline.io._provenance import provenance_json
+    from pipeline.io._provenance import atomic_directory, provenance_json
+    from pipeline.io.ct_labels import is_zarr
     from pipeline.io.ct_stack import open_stack
 
     stack = open_stack(
@@ -231,7 +252,8 @@ def ct_segment(args: argparse.Namespace) -> int:
     )
     survey = survey_scan(stack, settings, cupping_coefficient=args.cupping_coefficient)
     targets, target_record = _targets(args, survey.v_voi_mm3, survey.h_voi_mm)
-    hist = scan_histogram(stack, survey, settings)
+    client = _dask_client(args.scheduler)
+    hist = scan_histogram(stack, survey, settings, client=client)
     thresholds = scan_thresholds(hist, targets, method=args.method)
 
     config = {
@@ -248,7 +270,8 @@ def ct_segment(args: argparse.Namespace) -> int:
     if args.formulations:
         inputs.append(Path(args.formulations))
     record = provenance(inputs, config)
-    with atomic_path(args.labels) as tmp:
+    atomic = atomic_directory if is_zarr(args.labels) else atomic_path
+    with atomic(args.labels) as tmp:
         seg = segment_scan(
             stack,
             survey,
@@ -256,6 +279,7 @@ def ct_segment(args: argparse.Namespace) -> int:
             thresholds,
             labels_path=tmp,
             description="compax labels; provenance: " + provenance_json(record),
+            client=client,
         )
 
     table = thresholds.table()

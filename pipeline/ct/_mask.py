@@ -138,7 +138,7 @@ def touches_border(mask: np.ndarray) -> bool:
 
 
 # ------------------------------------------------------------------ streamed survey
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, fastmath=True)
 def survey_planes(raw, scale, b, rho, n_rho, want_rings):
     """Block means (coarse grid) and ring-profile sums of every slice of a slab.
 
@@ -152,17 +152,23 @@ def survey_planes(raw, scale, b, rho, n_rho, want_rings):
     sums = np.zeros((n, n_rho))
     inv = np.float32(scale / (b * b))
     for k in numba.prange(n):
-        for y in range(ny):
-            i = y // b
-            for x in range(nx):
-                v = raw[k, y, x]
-                if want_rings:
-                    sums[k, rho[y, x]] += v * scale
-                if i < cy and x < cx * b:
-                    coarse[k, i, x // b] += v
+        rows = np.zeros(nx, dtype=np.float32)
         for i in range(cy):
+            rows[:] = 0.0
+            for y in range(i * b, (i + 1) * b):
+                for x in range(nx):
+                    rows[x] += np.float32(raw[k, y, x])
             for j in range(cx):
-                coarse[k, i, j] *= inv
+                total = np.float32(0.0)
+                for x in range(j * b, (j + 1) * b):
+                    total += rows[x]
+                coarse[k, i, j] = total * inv
+        if want_rings:
+            for y in range(ny):
+                for x in range(nx):
+                    sums[k, rho[y, x]] += raw[k, y, x]
+            for m in range(n_rho):
+                sums[k, m] *= scale
     return coarse, sums
 
 

@@ -298,8 +298,8 @@ def scan_histogram(
 
     Returns
     -------
-    (4096, 256) int64 ndarray
-        Smoothed gray value in 1/16 gray levels × unsmoothed gray value in gray levels.
+    (1024, 256) int64 ndarray
+        Smoothed gray value in 1/4 gray levels × unsmoothed gray value in gray levels.
     """
     engine = ChunkEngine(stack, survey, settings)
     chunks = _chunks(stack.shape[0])
@@ -397,7 +397,7 @@ def scan_thresholds(
 
     Parameters
     ----------
-    hist : (4096, 256) int64 ndarray
+    hist : (1024, 256) int64 ndarray
         From :func:`scan_histogram`.
     targets : mapping
         Volume fractions (keys as :func:`phase_targets` accepts).

@@ -35,7 +35,10 @@ from pipeline.ct._thresholds import _splitmix
 
 CHUNK = 32
 """Slices per chunk: one ring-artifact group, the z size of a label chunk."""
-PRIMARY_LEVELS_PER_GRAY = 16
+PRIMARY_LEVELS_PER_GRAY = 4
+"""Quantisation of the smoothed gray value: 1/4 gray level (ties are broken by a hash, so
+the fractions are exact at any resolution; 4 keeps each thread's 1024 × 256 int32
+histogram in its 1 MB L2 cache, which makes counting 3× faster than at 1/16)."""
 N_PRIMARY = 256 * PRIMARY_LEVELS_PER_GRAY
 N_SCORE = 256
 _BAND = 32
@@ -87,7 +90,8 @@ def fused_chunk(
     top_p = float(N_PRIMARY - 1)
     n_keys = keys.shape[0]
     n_bands = (ny + _BAND - 1) // _BAND
-    wz = w * np.float32(scale)
+    scale32 = np.float32(scale)
+    wz = w * scale32
     salt_al = np.uint64(1)
     salt_main = np.uint64(2)
     for band in numba.prange(n_bands):
@@ -113,14 +117,14 @@ def fused_chunk(
             xa, xb = max(xa - r, 0), min(xb + r, nx)
             # z: 1D convolution of the raw rows of the band (edge-replicated).
             for yy in range(ya, yb):
-                acc = zc[yy - ya]
+                iy = yy - ya
                 for x in range(xa, xb):
-                    acc[x] = 0.0
+                    zc[iy, x] = 0.0
                 for kk in range(-r, r + 1):
-                    src = raw[_clamp(zr + kk, 0, nzr - 1), yy]
+                    zz = _clamp(zr + kk, 0, nzr - 1)
                     wk = wz[kk + r]
                     for x in range(xa, xb):
-                        acc[x] += wk * src[x]
+                        zc[iy, x] += wk * np.float32(raw[zz, yy, x])
             m0, m1 = mix_index[k, 0], mix_index[k, 1]
             a0, a1 = mix_weight[k, 0], mix_weight[k, 1]
             j = own_map[k]
@@ -133,10 +137,10 @@ def fused_chunk(
                 for x in range(ra, rb):
                     row[x + r] = 0.0
                 for kk in range(-r, r + 1):
-                    src = zc[_clamp(y + kk, 0, ny - 1) - ya]
+                    iy = _clamp(y + kk, 0, ny - 1) - ya
                     wk = w[kk + r]
                     for x in range(ra, rb):
-                        row[x + r] += wk * src[x]
+                        row[x + r] += wk * zc[iy, x]
                 if ra == 0:
                     for x in range(r):
                         row[x] = row[r]
@@ -154,7 +158,7 @@ def fused_chunk(
                             xs[x] += wk * row[x + kk]
                     for x in range(x0, x1):
                         s = xs[x] + a0 * smaps[m0, y, x] + a1 * smaps[m1, y, x]
-                        u = raw[zr, y, x] * scale + cmaps[j, y, x]
+                        u = np.float32(raw[zr, y, x]) * scale32 + cmaps[j, y, x]
                         p = min(max(np.rint(s * PRIMARY_LEVELS_PER_GRAY), 0.0), top_p)
                         q = min(max(np.rint(u), 0.0), 255.0)
                         if mode == 0:
@@ -288,7 +292,8 @@ class ChunkEngine:
         """Joint histogram (smoothed level × unsmoothed level) of slices z0 … z1 − 1."""
         prepared = self._prepare(z0, z1)
         n_threads = numba.get_num_threads()
-        hist = np.zeros((n_threads, N_PRIMARY, N_SCORE), dtype=np.int64)
+        # int32 per chunk (≤ 32 slices of ≤ 2^26 voxels) keeps the tables small.
+        hist = np.zeros((n_threads, N_PRIMARY, N_SCORE), dtype=np.int32)
         dummy3 = np.zeros((1, 1, 1), dtype=np.uint8)
         fused_chunk(
             prepared[0],
@@ -307,7 +312,7 @@ class ChunkEngine:
             np.zeros(prepared[2], dtype=np.int64),
             np.zeros((1, 1, 1, 5), dtype=np.int64),
         )
-        return hist.sum(axis=0)
+        return hist.sum(axis=0, dtype=np.int64)
 
     def labels(self, z0: int, z1: int, keys, al_key, use_al: bool, geometry=None):
         """Labels of slices z0 … z1 − 1 and their per-element counts.
@@ -339,7 +344,7 @@ class ChunkEngine:
             self.weights,
             *prepared[1:],
             1,
-            np.zeros((1, 1, 1), dtype=np.int64),
+            np.zeros((1, 1, 1), dtype=np.int32),
             np.ascontiguousarray(keys, dtype=np.float64).reshape(-1, 3),
             np.ascontiguousarray(al_key, dtype=np.float64),
             bool(use_al),
@@ -362,15 +367,14 @@ class ChunkEngine:
         from pipeline.ct._preprocess import gaussian_smooth
 
         raw, first, _, _, smaps, _, mix_index, mix_weight = prepared[:8]
-        block = raw.astype(np.float32) * np.float32(self.scale)
-        out = gaussian_smooth(
-            block, self.settings.smoothing_sigma_vox, keep=(first + k, first + k + 1)
-        )[0]
-        return (
-            out
-            + mix_weight[k, 0] * smaps[mix_index[k, 0]]
-            + mix_weight[k, 1] * smaps[mix_index[k, 1]]
+        z = first + k
+        lo, hi = max(z - self.halo, 0), min(z + self.halo + 1, raw.shape[0])
+        block = raw[lo:hi].astype(np.float32) * np.float32(self.scale)
+        out = gaussian_smooth(block, self.settings.smoothing_sigma_vox, keep=(z - lo, z - lo + 1))
+        mixed = (
+            mix_weight[k, 0] * smaps[mix_index[k, 0]] + mix_weight[k, 1] * smaps[mix_index[k, 1]]
         )
+        return out[0] + mixed
 
 
 class ElementMaps:

@@ -21,11 +21,20 @@ _CHUNK = 1 << 20
 
 
 def sha256(path: str | Path) -> str:
-    """SHA-256 hex digest of a file, read in 1 MiB chunks."""
+    """SHA-256 hex digest of a file, read in 1 MiB chunks.
+
+    A folder (a Zarr store) is digested as the sorted sequence of its files' relative
+    paths and contents, so the digest does not depend on the order the OS lists them.
+    """
+    path = Path(path)
     digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(_CHUNK), b""):
-            digest.update(block)
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    for file in files:
+        if path.is_dir():
+            digest.update(file.relative_to(path).as_posix().encode() + b"\0")
+        with open(file, "rb") as handle:
+            for block in iter(lambda h=handle: h.read(_CHUNK), b""):
+                digest.update(block)
     return digest.hexdigest()
 
 

@@ -24,7 +24,8 @@ LABEL_CHUNKS = (32, 512, 512)
 
 
 def is_zarr(path) -> bool:
-    return Path(path).suffix.lower() == ".zarr"
+    """A ``.zarr`` path, or an existing folder (the temporary folder of an atomic write)."""
+    return Path(path).suffix.lower() == ".zarr" or Path(path).is_dir()
 
 
 class ZarrLabelWriter:

@@ -62,6 +62,7 @@ class CTStack:
     _files: tuple[Path, ...] = field(default=(), repr=False)
     _series_file: Path | None = field(default=None, repr=False)
     _data_offset: int | None = field(default=None, repr=False)
+    _zarr: bool = field(default=False, repr=False)
 
     @property
     def ndim(self) -> int:
@@ -111,9 +112,17 @@ class CTStack:
             plane = int(np.prod(self.shape[1:]))
             with open(self._series_file, "rb") as handle:
                 handle.seek(self._data_offset + g0 * plane * self.dtype.itemsize)
-                data = np.fromfile(handle, dtype=self.dtype, count=n * plane)
-            out[:] = data.reshape(out.shape)
+                got = handle.readinto(memoryview(out.reshape(-1).view(np.uint8)))
+            if got != out.nbytes:
+                raise InputError(
+                    f"slices {g0}-{g0 + n - 1}: the file ends early (truncated stack)",
+                    self._series_file,
+                )
             return out
+        if self._zarr:
+            import zarr
+
+            return np.asarray(zarr.open_array(str(self._series_file), mode="r")[g0 : g0 + n])
         with tifffile.TiffFile(self._series_file) as tif:
             pages = tif.series[0].pages
             for k in range(n):
@@ -202,7 +211,8 @@ def open_stack(
     Parameters
     ----------
     path : str or Path
-        A folder of NRecon slices, a multi-page TIFF or an OME-TIFF.
+        A folder of NRecon slices, a multi-page TIFF, an OME-TIFF or a 3D Zarr array
+        (``.zarr`` folder, e.g. labels written by :func:`pipeline.ct.segment_scan`).
     voxel_size_um : float, optional
         Voxel size; overrides (and is required without) the metadata.
     drop_top, drop_bottom : int
@@ -218,7 +228,9 @@ def open_stack(
     path = Path(path)
     if not path.exists():
         raise InputError("CT stack not found: expected a slice folder or a TIFF file", path)
-    if path.is_dir():
+    if path.is_dir() and path.suffix.lower() == ".zarr":
+        stack = _open_zarr(path, voxel_size_um)
+    elif path.is_dir():
         stack = _open_folder(path, voxel_size_um)
     else:
         stack = _open_file(path, voxel_size_um)
@@ -241,6 +253,7 @@ def open_stack(
         _files=stack._files,
         _series_file=stack._series_file,
         _data_offset=stack._data_offset,
+        _zarr=stack._zarr,
     )
 
 
@@ -338,4 +351,25 @@ def _open_file(path: Path, voxel_size_um: float | None) -> CTStack:
         voxel_size_um=_resolve_voxel_size(metadata_size, voxel_size_um, path),
         _series_file=path,
         _data_offset=int(offset) if offset is not None and byteorder_ok else None,
+    )
+
+
+def _open_zarr(path: Path, voxel_size_um: float | None) -> CTStack:
+    import zarr
+
+    try:
+        array = zarr.open_array(str(path), mode="r")
+    except Exception as error:  # zarr raises several types for a broken store
+        raise InputError(f"not a readable Zarr array ({error})", path) from None
+    if array.ndim != 3:
+        raise InputError(f"expected a 3D (slices, rows, columns) array, got {array.shape}", path)
+    dtype = _check_dtype(np.dtype(array.dtype), path)
+    metadata = array.attrs.get("voxel_size_um")
+    return CTStack(
+        path=path,
+        shape=tuple(int(s) for s in array.shape),
+        dtype=dtype,
+        voxel_size_um=_resolve_voxel_size(metadata, voxel_size_um, path),
+        _series_file=path,
+        _zarr=True,
     )

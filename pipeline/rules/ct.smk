@@ -83,7 +83,7 @@ rule ct_segment:
         stack=lambda wc: SCANS.loc[wc.scan, "path"],
         sheets=CONFIG_FILES,
     output:
-        labels=f"{RESULTS}/ct/{{scan}}/labels.tif",
+        labels=directory(f"{RESULTS}/ct/{{scan}}/labels.zarr"),
         summary=f"{RESULTS}/ct/{{scan}}/segmentation.json",
         thresholds=report(
             f"{RESULTS}/ct/{{scan}}/thresholds.csv",
@@ -127,7 +127,7 @@ rule ct_segment:
 
 rule ct_tessellate:
     input:
-        labels=f"{RESULTS}/ct/{{scan}}/labels.tif",
+        labels=f"{RESULTS}/ct/{{scan}}/labels.zarr",
         summary=f"{RESULTS}/ct/{{scan}}/segmentation.json",
     output:
         tessellation=f"{RESULTS}/ct/{{scan}}/tessellation.nc",

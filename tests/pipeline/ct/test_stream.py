@@ -1,0 +1,147 @@
+"""Fused streaming kernels: equal to whole-volume processing; zarr labels; dask cluster."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from pipeline.ct import (
+    PreprocessSettings,
+    scan_histogram,
+    scan_thresholds,
+    segment_scan,
+    survey_scan,
+)
+from pipeline.ct._mask import slice_mask
+from pipeline.ct._stream import CHUNK, PRIMARY_LEVELS_PER_GRAY, ChunkEngine
+from pipeline.io.ct_stack import open_stack
+from pipeline.synthetic.phantom import phantom_labels, true_fractions, write_phantom
+
+GEOMETRY = {"n_discs": 3, "n_sectors": 8, "ring_width_mm": 0.1, "r_max_mm": 0.4}
+
+
+@pytest.fixture(scope="module")
+def tall(tmp_path_factory, small_spec):
+    """A phantom of 3 ring groups (80 slices) with rings, cupping and a tilted axis."""
+    spec = replace(
+        small_spec, shape=(80, 112, 112), ring_amplitude=6.0, n_rings=5, cupping=12.0, seed=5
+    )
+    labels = phantom_labels(spec)
+    paths = write_phantom(tmp_path_factory.mktemp("tall") / "T", spec, name="T", labels=labels)
+    stack = open_stack(paths["slices"])
+    settings = PreprocessSettings()
+    survey = survey_scan(stack, settings)
+    return stack, settings, survey, labels
+
+
+def _whole_volume(stack, survey, settings):
+    """Corrected volume slice by slice, then scipy's 3D Gaussian of the whole volume."""
+    engine = ChunkEngine(stack, survey, settings)
+    corrected = np.stack(
+        [engine.corrected(engine._prepare(z, z + 1), 0) for z in range(stack.shape[0])]
+    )
+    smoothed = ndimage.gaussian_filter(
+        corrected, settings.smoothing_sigma_vox, mode="nearest", truncate=4.0
+    )
+    return corrected, smoothed
+
+
+def test_mask_runs_equal_slice_mask(tall):
+    stack, _, survey, _ = tall
+    for z in (0, 31, 32, 79):
+        plane = stack[z].astype(np.float32)
+        assert np.array_equal(survey.mask.slice(z), slice_mask(plane, survey.air_threshold))
+    assert survey.mask.slice(40).sum() == survey.areas[40]
+
+
+def test_chunk_smoothing_equals_whole_volume_across_ring_groups(tall):
+    stack, settings, survey, _ = tall
+    corrected, whole = _whole_volume(stack, survey, settings)
+    engine = ChunkEngine(stack, survey, settings)
+    # Slices at, next to and far from the ring-group boundaries (32, 64).
+    for z in (0, 29, 31, 32, 35, 63, 64, 79):
+        z0 = (z // CHUNK) * CHUNK
+        prepared = engine._prepare(z0, min(z0 + CHUNK, stack.shape[0]))
+        assert np.allclose(engine.smoothed(prepared, z - z0), whole[z], atol=2e-3)
+
+
+def test_histogram_counts_the_whole_volume_values(tall):
+    stack, settings, survey, _ = tall
+    corrected, whole = _whole_volume(stack, survey, settings)
+    mask = np.stack([survey.mask.slice(z) for z in range(stack.shape[0])])
+    p = np.clip(np.rint(whole * PRIMARY_LEVELS_PER_GRAY), 0, 256 * PRIMARY_LEVELS_PER_GRAY - 1)
+    q = np.clip(np.rint(corrected), 0, 255)
+    expected = np.zeros((256 * PRIMARY_LEVELS_PER_GRAY, 256), dtype=np.int64)
+    np.add.at(expected, (p[mask].astype(int), q[mask].astype(int)), 1)
+    hist = scan_histogram(stack, survey, settings)
+    assert hist.sum() == mask.sum()
+    # Float rounding may move a value across a rint boundary: a handful of voxels at most.
+    assert np.abs(hist - expected).sum() / 2 <= 2e-4 * mask.sum()
+
+
+def test_zarr_labels_equal_in_memory_labels_and_reopen(tall, tmp_path):
+    import zarr
+
+    stack, settings, survey, labels_true = tall
+    hist = scan_histogram(stack, survey, settings)
+    thresholds = scan_thresholds(hist, true_fractions(labels_true))
+    labels = np.zeros(stack.shape, np.uint8)
+    seg = segment_scan(
+        stack,
+        survey,
+        settings,
+        thresholds,
+        labels_path=tmp_path / "l.zarr",
+        labels_out=labels,
+        description="test provenance",
+        tessellation=GEOMETRY,
+    )
+    stored = zarr.open_array(str(tmp_path / "l.zarr"), mode="r")
+    assert np.array_equal(stored[:], labels)
+    assert stored.attrs["provenance"] == "test provenance"
+    reopened = open_stack(tmp_path / "l.zarr", voxel_size_um=10)
+    assert reopened.shape == stack.shape
+    assert np.array_equal(reopened[40:50], labels[40:50])
+    assert np.array_equal(seg.counts, np.bincount(labels.ravel(), minlength=5))
+
+
+def test_dask_local_cluster_gives_identical_results(tall, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    import zarr
+
+    stack, settings, survey, labels_true = tall
+    targets = true_fractions(labels_true)
+    hist = scan_histogram(stack, survey, settings)
+    thresholds = scan_thresholds(hist, targets)
+    local = segment_scan(
+        stack,
+        survey,
+        settings,
+        thresholds,
+        labels_path=tmp_path / "a.zarr",
+        tessellation=GEOMETRY,
+    )
+    cluster = distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    )
+    with cluster, distributed.Client(cluster) as client:
+        hist_cluster = scan_histogram(stack, survey, settings, client=client)
+        remote = segment_scan(
+            stack,
+            survey,
+            settings,
+            thresholds,
+            labels_path=tmp_path / "b.zarr",
+            tessellation=GEOMETRY,
+            client=client,
+        )
+    assert np.array_equal(hist_cluster, hist)
+    assert np.array_equal(
+        zarr.open_array(str(tmp_path / "a.zarr"))[:], zarr.open_array(str(tmp_path / "b.zarr"))[:]
+    )
+    assert np.array_equal(local.counts, remote.counts)
+    assert local.tessellation.identical(remote.tessellation)
+    assert np.array_equal(local.axial_labels, remote.axial_labels)
