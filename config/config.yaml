@@ -40,6 +40,8 @@ ct:                                  # micro-CT (Ch. 4.5-4.6)
   method: unsmoothed-al              # aluminium on unsmoothed gray values; "smoothed" = CT-Analyser
   targets: truth                     # mass_balance (weight, V = V_VOI h/h_VOI) or truth (phantoms)
   state_order: [virgin_before, virgin_after, aged_before, aged_after]
+                                     # the first scan's cupping fit is reused by the others
+  dask_scheduler: null               # e.g. tcp://host:8786 or "local": chunked CT passes on dask
   preprocess:
     smoothing_sigma_vox: 1.0         # 3D Gaussian sigma (voxels), same for every scan of a specimen
     ring_removal: true

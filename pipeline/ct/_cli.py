@@ -161,6 +161,12 @@ def _register_segment(subparsers) -> None:
         help="use this cupping coefficient (e.g. the first scan's) instead of fitting",
     )
     p.add_argument(
+        "--cupping-from",
+        metavar="SUMMARY_JSON",
+        help="use the cupping coefficient of another scan's ct-segment summary (the first "
+        "scan of the specimen), so all scans of a specimen get the same correction",
+    )
+    p.add_argument(
         "--labels",
         required=True,
         help="output label volume: a .zarr folder (fast, chunked) or a .tif (tiled BigTIFF)",
@@ -213,6 +219,18 @@ def _targets(args, v_voi_mm3: float, h_voi_mm: float) -> tuple[dict, dict]:
     return fractions, record
 
 
+def _reference_cupping(path) -> float:
+    """Cupping coefficient recorded in a ct-segment summary."""
+    import json
+
+    try:
+        return float(json.loads(Path(path).read_text())["survey"]["cupping_coefficient"])
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise InputError(
+            f"expected a ct-segment summary with survey.cupping_coefficient ({error})", path
+        ) from None
+
+
 def _dask_client(address: str | None):
     """A dask.distributed client for ``--scheduler`` (None: run the chunks in process)."""
     if not address:
@@ -250,7 +268,10 @@ def ct_segment(args: argparse.Namespace) -> int:
         cupping_correction=not args.no_cupping_correction,
         smoothing_sigma_vox=args.smoothing_sigma_vox,
     )
-    survey = survey_scan(stack, settings, cupping_coefficient=args.cupping_coefficient)
+    cupping = args.cupping_coefficient
+    if args.cupping_from:
+        cupping = _reference_cupping(args.cupping_from)
+    survey = survey_scan(stack, settings, cupping_coefficient=cupping)
     targets, target_record = _targets(args, survey.v_voi_mm3, survey.h_voi_mm)
     client = _dask_client(args.scheduler)
     hist = scan_histogram(stack, survey, settings, client=client)

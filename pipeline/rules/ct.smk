@@ -29,6 +29,12 @@ def _ct_scans_of(specimen):
     return sorted(rows.index, key=lambda s: (rank.get(rows.loc[s, "state"], 99), s))
 
 
+def _ct_reference(scan):
+    """Summary of the first scan of the scan's specimen (its cupping is reused), or []."""
+    first = _ct_scans_of(SCANS.loc[scan, _SPECIMEN_COLUMN])[0]
+    return [] if first == scan else [f"{RESULTS}/ct/{first}/segmentation.json"]
+
+
 def _ct_segment_args(scan):
     """ct-segment options of a scan: stack settings, preprocessing and targets."""
     row = SCANS.loc[scan]
@@ -41,6 +47,10 @@ def _ct_segment_args(scan):
         args.append("--no-ring-removal")
     if not CT_PRE.get("cupping_correction", True):
         args.append("--no-cupping-correction")
+    for reference in _ct_reference(scan):
+        args += ["--cupping-from", reference]
+    if CT.get("dask_scheduler"):
+        args += ["--scheduler", CT["dask_scheduler"]]
     specimen = SPECIMENS.loc[row[_SPECIMEN_COLUMN]]
     weight = specimen.get("weight_g")
     if CT.get("targets", "mass_balance") == "truth" or pd.isna(weight):
@@ -82,6 +92,7 @@ rule ct_segment:
     input:
         stack=lambda wc: SCANS.loc[wc.scan, "path"],
         sheets=CONFIG_FILES,
+        reference=lambda wc: _ct_reference(wc.scan),
     output:
         labels=directory(f"{RESULTS}/ct/{{scan}}/labels.zarr"),
         summary=f"{RESULTS}/ct/{{scan}}/segmentation.json",

@@ -3,8 +3,8 @@
 Run ``python tests/benchmarks/bench_ct.py`` (``make bench``). Options:
 
 ``--slices 954 --size 2570``  the streamed stack (default: the thesis's analysed stack,
-                              2570 × 2570 × 954 uint8 at 10 µm, 6.3 Gvox);
-``--naive-gvox 1.0``          size of the naive comparison stack (0 to skip it);
+                              2570 × 2570 × 954 uint8 at 10 µm, 6.3 Gvox; 0 slices to skip);
+``--naive-gvox 1.0``          size of the naive comparison stack (954 slices; 0 to skip it);
 ``--workdir DIR``             where the stacks are written (needs ~8 GB for the default).
 
 Each pipeline runs in its own child process so that its peak resident memory
@@ -95,7 +95,7 @@ def _streamed(path: str, out_dir: str, queue) -> None:
         survey,
         settings,
         thresholds,
-        labels_path=Path(out_dir) / "labels.tif",
+        labels_path=Path(out_dir) / "labels.zarr",
         tessellation=geometry,
     )
     times["segmentation+tessellation"] = time.perf_counter() - t
@@ -182,6 +182,12 @@ def _print(name: str, result: dict) -> float:
     return total
 
 
+def _check(name: str, value: float, op: str, target: float, unit: str) -> list[str]:
+    ok = value >= target if op == ">=" else value <= target
+    print(f"  {name}: {value:.2f} {unit} (target {op} {target:g}) {'ok' if ok else 'MISSED'}")
+    return [] if ok else [name]
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--slices", type=int, default=954)
@@ -192,28 +198,43 @@ def main(argv=None) -> int:
     work = Path(args.workdir or tempfile.mkdtemp(prefix="compax-bench-"))
     work.mkdir(parents=True, exist_ok=True)
     try:
-        t = time.perf_counter()
-        full = write_stack(work / "full.tif", args.slices, args.size)
-        print(
-            f"wrote {args.size}x{args.size}x{args.slices} stack in {time.perf_counter() - t:.0f} s"
-        )
         (work / "out").mkdir(exist_ok=True)
-        streamed = _in_child(_streamed, str(full), str(work / "out"))
-        _print("streamed (full size)", streamed)
-        full.unlink()
-        report = {"streamed_full": streamed}
+        report, missed = {}, []
+        if args.slices > 0:
+            t = time.perf_counter()
+            full = write_stack(work / "full.tif", args.slices, args.size)
+            print(
+                f"wrote {args.size}x{args.size}x{args.slices} stack in "
+                f"{time.perf_counter() - t:.0f} s"
+            )
+            streamed = _in_child(_streamed, str(full), str(work / "out"))
+            total = _print("streamed (full size)", streamed)
+            full.unlink()
+            shutil.rmtree(work / "out" / "labels.zarr", ignore_errors=True)
+            rate = streamed["n_voxels"] / total / 1e6
+            missed += _check("throughput", rate, ">=", 100.0, "Mvox/s")
+            missed += _check("peak memory", streamed["peak_rss_mb"], "<=", 2048.0, "MB")
+            report["streamed_full"] = streamed
         if args.naive_gvox > 0:
-            side = int(round((args.naive_gvox * 1e9 / args.slices) ** 0.5))
-            small = write_stack(work / "naive.tif", args.slices, side)
+            n_slices = 954
+            side = int(round((args.naive_gvox * 1e9 / n_slices) ** 0.5))
+            small = write_stack(work / "naive.tif", n_slices, side)
             s = _in_child(_streamed, str(small), str(work / "out"))
             n = _in_child(_naive, str(small))
-            ts, tn = _print(f"streamed ({side}x{side}x{args.slices})", s), _print("naive", n)
+            ts, tn = _print(f"streamed ({side}x{side}x{n_slices})", s), _print("naive", n)
             print(
                 f"\nratio naive/streamed: time {tn / ts:.2f}x, peak memory "
                 f"{n['peak_rss_mb'] / s['peak_rss_mb']:.2f}x"
             )
+            missed += _check("speed-up vs naive", tn / ts, ">=", 3.0, "x")
+            missed += _check(
+                "memory saving vs naive", n["peak_rss_mb"] / s["peak_rss_mb"], ">=", 5.0, "x"
+            )
             report.update({"streamed_1gvox": s, "naive_1gvox": n})
         print(json.dumps(report, indent=1, default=float))
+        if missed:
+            print("targets missed: " + ", ".join(missed))
+            return 1
     finally:
         if not args.workdir:
             shutil.rmtree(work, ignore_errors=True)

@@ -1,22 +1,34 @@
 """Benchmark of the packing solver (issue 6): die compaction of random polydisperse packings.
 
-Run ``python tests/benchmarks/bench_packing.py [N ...]`` (default 1000 10000).  For every N it
-prints the time to jam the initial packing, the Hertz die compaction to relative density 0.85
-(budget 5 min at N = 10,000 on 2 cores), the nonlocal compaction with four curvature terms and
-radius correction to 0.9 (budget 15 min at N = 10,000), the cost per converged load sub-step and,
-over the sizes, the exponent of its growth (target <= 1.2).  Steps the solver could not reach
-are reported as nan.
+Run ``python tests/benchmarks/bench_packing.py [--out DIR] [--step-only N ...] [N ...]``
+(default sizes 1000 10000, step-only size 100000, output ``results/bench/packing/``).  For
+every N it prints the time to jam the initial packing, the Hertz die compaction to relative
+density 0.85 (budget 5 min at N = 10,000 on 2 cores), the nonlocal compaction with four
+curvature terms and radius correction to 0.9 (budget 15 min at N = 10,000), the cost per
+converged load sub-step and the largest residual; for the step-only sizes the cost of a few
+load steps; over all sizes, the exponent of the growth of the cost per step (target <= 1.2).
+It writes the compaction curves (netCDF, PNG) and the initial packing of the largest full size
+(``packing_<N>.npz``: x, R in mm, E, nu, die_radius, height) for the LAMMPS peer script.
+Exit status 1 if a target is missed; steps the solver could not reach are nan.
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
+import xarray as xr
 
 import contact.packing._march as march_module
-from contact.packing import ContactLaw, die_compaction, random_packing
+from contact.packing import ContactLaw, Packing, die_compaction, random_packing
+
+HERTZ_BUDGET_S = 300.0
+NONLOCAL_BUDGET_S = 900.0
+EXPONENT_TARGET = 1.2
+LOADING_STEPS = 10
 
 
 class _StepTimer:
@@ -26,16 +38,19 @@ class _StepTimer:
         self.solve = march_module.solve_step
         self.times: list[float] = []
         self.converged: list[bool] = []
+        self.residuals: list[float] = []
 
     def __call__(self, *args, **kwargs):
         start = time.perf_counter()
         result = self.solve(*args, **kwargs)
         self.times.append(time.perf_counter() - start)
         self.converged.append(result.converged)
+        if result.converged:
+            self.residuals.append(result.residual)
         return result
 
 
-def _run(packing, law, target, steps):
+def _run(packing: Packing, law: ContactLaw, target: float, steps: int):
     timer = _StepTimer()
     march_module.solve_step = timer
     try:
@@ -46,43 +61,169 @@ def _run(packing, law, target, steps):
         wall = time.perf_counter() - start
     finally:
         march_module.solve_step = timer.solve
-    ok = np.array(timer.converged)
+    ok = np.array(timer.converged, dtype=bool)
     per_step = float(np.mean(np.array(timer.times)[ok])) if ok.any() else np.nan
-    density = ds.relative_density.values
-    reached = float(density[np.isfinite(density)].max()) if np.isfinite(density).any() else np.nan
-    return wall, per_step, int(ok.sum()), int((~ok).sum()), reached, ds
+    worst = max(timer.residuals, default=np.nan)
+    return wall, per_step, int(ok.sum()), int((~ok).sum()), worst, ds
 
 
-def main(argv: list[str] | None = None) -> None:
-    sizes = [int(a) for a in (argv if argv else ["1000", "10000"])]
+def hertz_curve(n: int, seed: int = 0) -> tuple[Packing, xr.Dataset]:
+    """Initial packing of ``n`` spheres and its Hertz die compaction to relative density 0.85.
+
+    The LAMMPS peer comparison reuses it: same packing, same punch programme.
+    """
+    packing = random_packing(n, seed=seed)
+    ds = die_compaction(
+        packing,
+        ContactLaw("hertz"),
+        target_density=0.85,
+        loading_steps=LOADING_STEPS,
+        unloading_steps=0,
+    )
+    return packing, ds
+
+
+def save_packing(packing: Packing, path: Path) -> None:
+    """Write a packing as ``.npz`` (x (N, 3) mm, R (N,) mm, E MPa, nu, die_radius, height)."""
+    s = packing.spheres
+    np.savez(
+        path,
+        x=s.position,
+        R=s.radius,
+        E=s.E,
+        nu=s.nu,
+        die_radius=packing.die_radius,
+        height=packing.height,
+    )
+
+
+def _step_cost(n: int, steps: int = 3) -> tuple[float, float, float]:
+    """Jamming time, mean cost and largest residual of a few Hertz load steps of 0.5 %."""
+    start = time.perf_counter()
+    packing = random_packing(n, seed=0)
+    t_pack = time.perf_counter() - start
+    target = packing.relative_density / (1.0 - 0.005 * steps)
+    wall, per_step, good, bad, worst, _ = _run(packing, ContactLaw("hertz"), target, steps)
+    print(
+        f"N={n}: jammed at {packing.relative_density:.3f} in {t_pack:.1f} s; {steps} load "
+        f"steps in {wall:.1f} s, {good} converged / {bad} failed sub-steps, "
+        f"{per_step:.2f} s per sub-step, max residual {worst:.2g}"
+    )
+    return t_pack, per_step, worst
+
+
+def _figure(curves: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for (n, label), ds in curves.items():
+        style = {"Hertz": "--", "nonlocal": "-", "nonlocal 4-term + a'": "-"}[label]
+        colour = {"Hertz": "black", "nonlocal": "tab:red", "nonlocal 4-term + a'": "tab:blue"}
+        ax.plot(
+            ds.relative_density,
+            ds.punch_pressure_MPa,
+            style,
+            marker="o",
+            color=colour[label],
+            label=f"N={n} {label}, punch",
+        )
+        ax.plot(
+            ds.relative_density,
+            ds.wall_pressure_MPa,
+            style,
+            marker="s",
+            mfc="none",
+            color=colour[label],
+            alpha=0.6,
+            label=f"N={n} {label}, die wall",
+        )
+    ax.set_xlabel("relative density")
+    ax.set_ylabel("pressure (MPa)")
+    ax.set_yscale("log")
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("sizes", nargs="*", type=int, default=[1000, 10000])
+    parser.add_argument("--step-only", nargs="*", type=int, default=[100000])
+    parser.add_argument("--out", default="results/bench/packing")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    missed = []
     cost = {}
-    for n in sizes:
+    curves = {}
+    laws = (
+        ("Hertz", ContactLaw("hertz"), 0.85, HERTZ_BUDGET_S),
+        ("nonlocal", ContactLaw("nonlocal"), 0.9, NONLOCAL_BUDGET_S),
+        ("nonlocal 4-term + a'", ContactLaw("nonlocal", 4, True), 0.9, NONLOCAL_BUDGET_S),
+    )
+    for n in args.sizes:
         start = time.perf_counter()
         packing = random_packing(n, seed=0)
         t_pack = time.perf_counter() - start
         print(
             f"N={n}: jammed packing at relative density {packing.relative_density:.3f} "
-            f"in {t_pack:.1f} s"
+            f"in {t_pack:.1f} s",
+            flush=True,
         )
-        for label, law, target in (
-            ("Hertz", ContactLaw("hertz"), 0.85),
-            ("nonlocal 4-term + a'", ContactLaw("nonlocal", 4, True), 0.9),
-        ):
-            wall, per_step, good, bad, reached, ds = _run(packing, law, target, 10)
+        if n == max(args.sizes):
+            save_packing(packing, out / f"packing_{n}.npz")
+        for label, law, target, budget in laws:
+            wall, per_step, good, bad, worst, ds = _run(packing, law, target, LOADING_STEPS)
+            density = ds.relative_density.values
+            reached = float(np.nanmax(density)) if np.isfinite(density).any() else np.nan
+            ok = reached >= target - 1e-9 and worst <= 1e-8
             print(
-                f"  {label:22s} to {target}: {wall:8.1f} s, reached {reached:.3f}, "
-                f"{good} converged / {bad} failed sub-steps, {per_step:.2f} s per sub-step"
+                f"  {label:22s} to {target}: {wall:8.1f} s (budget {budget:.0f} s), reached "
+                f"{reached:.3f}, {good} converged / {bad} failed sub-steps, "
+                f"{per_step:.2f} s per sub-step, max residual {worst:.2g}",
+                flush=True,
             )
-            print("    density " + " ".join(f"{v:.3f}" for v in ds.relative_density.values))
+            print("    density " + " ".join(f"{v:.3f}" for v in density))
             print("    punch   " + " ".join(f"{v:.3g}" for v in ds.punch_pressure_MPa.values))
+            print("    wall    " + " ".join(f"{v:.3g}" for v in ds.wall_pressure_MPa.values))
+            curves[(n, label)] = ds
+            if n >= 10000 and (not ok or wall > budget):
+                missed.append(f"N={n} {label}")
             if label == "Hertz":
                 cost[n] = per_step
-    if len(cost) > 1:
-        n = np.array(sorted(cost))
-        c = np.array([cost[k] for k in n])
+    for n in args.step_only:
+        cost[n] = _step_cost(n)[1]
+    if curves:
+        combined = xr.concat(
+            [ds.expand_dims(run=[f"N={n} {label}"]) for (n, label), ds in curves.items()],
+            dim="run",
+            join="outer",
+            combine_attrs="drop",
+        )
+        combined.to_netcdf(out / "compaction_curves.nc")
+        _figure(curves, out / "compaction_curves.png")
+        print(f"wrote {out / 'compaction_curves.nc'} and {out / 'compaction_curves.png'}")
+    finite = {k: v for k, v in cost.items() if np.isfinite(v)}
+    if len(finite) > 1:
+        n = np.array(sorted(finite))
+        c = np.array([finite[k] for k in n])
         slope = np.polyfit(np.log(n), np.log(c), 1)[0]
-        print(f"cost per Hertz sub-step grows as N^{slope:.2f} (target <= 1.2)")
+        print(f"cost per Hertz sub-step grows as N^{slope:.2f} (target <= {EXPONENT_TARGET})")
+        for k in n:
+            print(f"  N={k}: {finite[k]:.3g} s per sub-step")
+        if slope > EXPONENT_TARGET:
+            missed.append("cost exponent")
+    else:
+        missed.append("cost exponent (fewer than two sizes with a converged step)")
+    if missed:
+        print("MISSED: " + "; ".join(missed))
+        return 1
+    return 0
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    sys.exit(main(sys.argv[1:]))

@@ -207,3 +207,72 @@ def test_main_turns_input_errors_into_exit_code_2(tmp_path, capsys, monkeypatch)
     )
     assert code == 2
     assert "not found" in capsys.readouterr().err
+
+
+def test_cupping_from_reference_summary_and_zarr_labels(tmp_path, small_scan):
+    import zarr
+
+    reference = tmp_path / "ref.json"
+    reference.write_text(json.dumps({"survey": {"cupping_coefficient": 3.25}}))
+    out = tmp_path / "z"
+    _run(
+        [
+            "ct-segment",
+            small_scan["slices"],
+            "--drop-top",
+            0,
+            "--drop-bottom",
+            0,
+            "--targets-json",
+            small_scan["truth"],
+            "--cupping-from",
+            reference,
+            "--labels",
+            out / "labels.zarr",
+            "--thresholds",
+            out / "thresholds.csv",
+            "--summary",
+            out / "summary.json",
+            "--histogram-png",
+            out / "histogram.png",
+            "--axial-png",
+            out / "axial.png",
+            "--transverse-png",
+            out / "transverse.png",
+        ]
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["survey"]["cupping_coefficient"] == 3.25
+    labels = zarr.open_array(str(out / "labels.zarr"), mode="r")
+    assert labels.shape == tuple(summary["shape"]) and labels.dtype == np.uint8
+    assert "provenance" in labels.attrs["provenance"]
+    assert not list(tmp_path.glob("z/.*part"))
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    with pytest.raises(InputError, match="cupping_coefficient"):
+        _run(
+            [
+                "ct-segment",
+                small_scan["slices"],
+                "--drop-top",
+                0,
+                "--drop-bottom",
+                0,
+                "--targets-json",
+                small_scan["truth"],
+                "--cupping-from",
+                bad,
+                "--labels",
+                out / "l2.zarr",
+                "--thresholds",
+                out / "t.csv",
+                "--summary",
+                out / "s.json",
+                "--histogram-png",
+                out / "h.png",
+                "--axial-png",
+                out / "a.png",
+                "--transverse-png",
+                out / "t.png",
+            ]
+        )
