@@ -8,7 +8,8 @@ The protocol is the soft-sphere jamming of O'Hern et al. (2003), in the die:
 1. place the centres uniformly in the die at a loose density and remove the overlaps by
    minimising the Hertz-like overlap energy :math:`U = \sum \tfrac25 f(\xi)\,\xi`,
    :math:`f = \sqrt{R^*/R_\mathrm{min}}\,(\xi/R_\mathrm{min})^{3/2} R_\mathrm{min}`
-   (walls included, :math:`R^*` the effective radius);
+   (:math:`R^*` the effective radius; twice that at a wall, :math:`R^* = R`, as for the
+   Hertz contact of a sphere with a rigid wall);
 2. lower (or raise) the top punch, mapping the centres affinely in *z*, and minimise *U* again,
    until the height :math:`H_J` at which the minimum of *U* turns positive is bracketed;
 3. bisect the height until the largest overlap of the minimised state lies below
@@ -29,6 +30,9 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 __all__ = ["jam", "relax"]
+
+_REL_TOL = 1e-3
+"""Force balance, relative to the mean contact force, of a jammed minimum of the jamming."""
 
 
 def _candidates(x: NDArray, R: NDArray, skin: float) -> tuple[NDArray, NDArray]:
@@ -63,17 +67,18 @@ def _forces(x, R, die_radius, height, i, j, F):
         F[k, 1] = 0.0
         F[k, 2] = 0.0
         r = np.hypot(x[k, 0], x[k, 1])
+        # a rigid wall is twice as stiff as the contact of two equal spheres (E* of Eq. 2.27)
         f, u = _hertz(R[k] + r - die_radius, R[k], R_min)
         if r > 0.0:
-            U += u
-            F[k, 0] -= f * x[k, 0] / r
-            F[k, 1] -= f * x[k, 1] / r
+            U += 2.0 * u
+            F[k, 0] -= 2.0 * f * x[k, 0] / r
+            F[k, 1] -= 2.0 * f * x[k, 1] / r
         f, u = _hertz(R[k] - x[k, 2], R[k], R_min)
-        U += u
-        F[k, 2] += f
+        U += 2.0 * u
+        F[k, 2] += 2.0 * f
         f, u = _hertz(x[k, 2] + R[k] - height, R[k], R_min)
-        U += u
-        F[k, 2] -= f
+        U += 2.0 * u
+        F[k, 2] -= 2.0 * f
     for m in range(i.shape[0]):
         a, b = i[m], j[m]
         d0 = x[b, 0] - x[a, 0]
@@ -94,12 +99,40 @@ def _forces(x, R, die_radius, height, i, j, F):
 
 
 @numba.njit(cache=True)
-def _fire(x, R, die_radius, height, i, j, f_tol, max_move, max_steps):
-    """FIRE minimisation of *U* (Bitzek et al. 2006) in place; stops at ``max|F| < f_tol``,
-    after ``max_steps`` or once a particle has moved ``max_move`` (Verlet list stale).
+def _closed(x, R, die_radius, height, i, j):
+    """Mean force of the closed contacts (pairs and walls) and the largest overlap."""
+    R_min = np.min(R)
+    total, count, worst = 0.0, 0, 0.0
+    for k in range(x.shape[0]):
+        r = np.hypot(x[k, 0], x[k, 1])
+        for xi in (R[k] + r - die_radius, R[k] - x[k, 2], x[k, 2] + R[k] - height):
+            if xi > 0.0:
+                total += 2.0 * _hertz(xi, R[k], R_min)[0]
+                count += 1
+                worst = max(worst, xi)
+    for m in range(i.shape[0]):
+        a, b = i[m], j[m]
+        dist = np.sqrt(np.sum((x[b] - x[a]) ** 2))
+        xi = R[a] + R[b] - dist
+        if xi > 0.0:
+            total += _hertz(xi, R[a] * R[b] / (R[a] + R[b]), R_min)[0]
+            count += 1
+            worst = max(worst, xi)
+    return (total / count if count else 0.0), worst
+
+
+@numba.njit(cache=True)
+def _fire(x, R, die_radius, height, i, j, f_tol, max_move, max_steps, rel_tol=0.0, zero=-1.0):
+    """FIRE minimisation of *U* (Bitzek et al. 2006) in place.
+
+    Stops at ``max|F| < f_tol``, at ``max|F| < rel_tol`` times the mean force of the closed
+    contacts (a jammed minimum), once the largest overlap is below ``zero`` (an unjammed
+    state, whose minimum is U = 0), after ``max_steps`` or once a particle has moved
+    ``max_move`` (Verlet list stale).
 
     Returns (steps, converged)."""
     N = x.shape[0]
+    R_min = np.min(R)
     F = np.zeros((N, 3))
     v = np.zeros((N, 3))
     x0 = x.copy()
@@ -109,6 +142,10 @@ def _fire(x, R, die_radius, height, i, j, f_tol, max_move, max_steps):
         f_max = np.max(np.abs(F))
         if f_max < f_tol:
             return step, True
+        if step % 16 == 0 and (rel_tol > 0.0 or zero > 0.0):
+            mean, worst = _closed(x, R, die_radius, height, i, j)
+            if worst < zero or f_max < rel_tol * mean:
+                return step, True
         power = np.sum(F * v)
         if power > 0.0:
             vn = np.sqrt(np.sum(v * v))
@@ -124,6 +161,11 @@ def _fire(x, R, die_radius, height, i, j, f_tol, max_move, max_steps):
             alpha = 0.1
             n_pos = 0
         v += dt * F
+        # cap the move of a step: deep random overlaps at the start must not fling particles
+        # through a wall
+        fastest = np.sqrt(np.max(np.sum(v * v, axis=1)))
+        if dt * fastest > 0.05 * R_min:
+            v *= 0.05 * R_min / (dt * fastest)
         x += dt * v
         if step % 64 == 0:
             moved = 0.0
@@ -155,6 +197,8 @@ def relax(
     *,
     f_tol: float,
     max_steps: int = 200_000,
+    rel_tol: float = 0.0,
+    zero: float = -1.0,
 ) -> tuple[NDArray, float]:
     """Minimise the overlap energy *U* from ``x`` (FIRE over a Verlet list).
 
@@ -170,6 +214,11 @@ def relax(
         Stop once the largest force component is below this (normalised force of *U*, mm).
     max_steps : int
         FIRE steps in all.
+    rel_tol : float
+        Also stop once the largest force component is below ``rel_tol`` times the mean force
+        of the closed contacts (a jammed minimum, to be polished by the Newton solver).
+    zero : float
+        Also stop once the largest overlap is below this, mm (an unjammed state).
 
     Returns
     -------
@@ -184,7 +233,17 @@ def relax(
     while done < max_steps:
         i, j = _candidates(x, R, skin)
         steps, converged = _fire(
-            x, R, float(die_radius), float(height), i, j, f_tol, 0.5 * skin, max_steps - done
+            x,
+            R,
+            float(die_radius),
+            float(height),
+            i,
+            j,
+            f_tol,
+            0.5 * skin,
+            max_steps - done,
+            rel_tol,
+            zero,
         )
         done += steps + 1
         if converged:
@@ -225,23 +284,26 @@ def jam(
 
     Notes
     -----
-    Each state is minimised to a largest residual force (harmonic units: an overlap)
-    :math:`f_\mathrm{tol} = 10^{-3}\,` ``overlap`` :math:`R_\mathrm{min}`; it is jammed when its
-    largest overlap still exceeds :math:`10 f_\mathrm{tol}`, i.e. the minimum of *U* is
-    positive.  The result is jammed with largest overlap at most ``overlap``
-    :math:`\times R_\mathrm{min}`; if ``max_bisections`` cannot reach it, the jammed state with
-    the smallest overlap found is returned.
+    Each state is minimised until either its largest overlap falls below
+    :math:`10^{-3}\,` ``overlap`` :math:`R_\mathrm{min}` (unjammed: the minimum of *U* is zero)
+    or its largest force component is below :data:`_REL_TOL` times the mean contact force (a
+    jammed minimum); a relative criterion, because the contact forces of a just-jammed packing
+    are themselves tiny.  A state is jammed when its largest overlap exceeds
+    :math:`10^{-2}\,` ``overlap`` :math:`R_\mathrm{min}`.  The result is jammed with largest
+    overlap at most ``overlap`` :math:`\times R_\mathrm{min}`; if ``max_bisections`` cannot
+    reach it, the jammed state with the smallest overlap found is returned.
     """
     R_min = float(R.min())
-    f_tol = 1e-4 * overlap**1.5 * R_min
     zero = 1e-2 * overlap * R_min
+    # backstop only: the relative and the unjammed criteria end the minimisations
+    f_tol = 1e-3 * (0.1 * zero / R_min) ** 1.5 * R_min
 
     def state(x_start, h_start, h):
         y = x_start.copy()
         y[:, 2] *= h / h_start
-        return relax(y, R, die_radius, h, f_tol=f_tol)
+        return relax(y, R, die_radius, h, f_tol=f_tol, rel_tol=_REL_TOL, zero=0.1 * zero)
 
-    x_cur, worst = relax(x, R, die_radius, height, f_tol=f_tol)
+    x_cur, worst = relax(x, R, die_radius, height, f_tol=f_tol, rel_tol=_REL_TOL, zero=0.1 * zero)
     h_cur = height
     factor = 0.98
     # bracket the jamming height: (free state, jammed state)

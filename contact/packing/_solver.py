@@ -19,20 +19,24 @@ the coupled nonlocal Newton iteration only adds the force redistribution through
 :math:`\gamma_\mathrm{NL}`, which it resolves in about ten iterations.
 
 Rattlers and floppy modes (particles without contacts, or frictionless directions without
-stiffness) make the Jacobian singular.  A shift :math:`-\mu\mathbf{I}` of the position block
-(:math:`\mu = 10^{-9}` of the mean contact stiffness) regularises only the *step*: the residual
-that must vanish is unchanged, so the converged state is not biased; in a floppy direction the
-residual is zero and the step is zero.
+stiffness) make the Jacobian singular.  The rows of a rattler (a particle without a closed
+contact, hence without force) are replaced by the identity, so it stays put.  A shift
+:math:`-\mu\mathbf{I}` of the position block (:math:`\mu = 10^{-9}` of the mean contact
+stiffness) regularises only the *step*: the residual that must vanish is unchanged, so the
+converged state is not biased.  When no step along the Newton direction lowers the merit (the
+direction is dominated by a floppy mode), :math:`\mu` grows a hundredfold, as in a
+Levenberg-Marquardt trust region, turning the step towards steepest descent; it shrinks again
+after full steps.  When the walls leave the packing without load (no contact closed by more
+than :data:`_TOUCH` of the smallest radius), the step ends in the zero-force state.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.sparse.linalg import splu
 
 from ._contacts import (
     CYLINDER,
@@ -43,11 +47,14 @@ from ._contacts import (
     evaluate_law,
     triplets,
 )
+from ._linear import LinearSolver
 from ._model import ContactLaw, Spheres
 
 __all__ = ["StepResult", "relative_residual", "solve_step"]
 
 _REGULARISATION = 1e-9
+_TOUCH = 1e-12
+"""Overlap, relative to the smallest radius, below which a contact carries no load."""
 
 
 @dataclass
@@ -80,6 +87,10 @@ class StepResult:
     residual: float
     iterations: int
     converged: bool
+    unloaded: bool = False
+    pairs: tuple | None = field(default=None, repr=False)
+    anchor: NDArray | None = field(default=None, repr=False)
+    linear_solver: LinearSolver | None = field(default=None, repr=False)
 
 
 def _endpoints(contacts: Contacts):
@@ -108,8 +119,8 @@ def _force_balance(
     """Residual of the force balance and its Jacobian blocks (positions; forces if nonlocal)."""
     ec, ek, eo, es = _endpoints(contacts)
     n = contacts.n[ec]
-    r = np.zeros((n_bodies, 3))
-    np.add.at(r, ek, -(P[ec] * es)[:, None] * n)
+    push = -(P[ec] * es)[:, None] * n
+    r = np.column_stack([np.bincount(ek, push[:, a], minlength=n_bodies) for a in range(3)])
     nn = n[:, :, None] * n[:, None, :]
     kind = contacts.kind[ec]
     d = contacts.d[ec]
@@ -121,7 +132,8 @@ def _force_balance(
     # normal turns the other way, -P(P2-nn)/rho on (k, k).
     sign_kk = np.where(kind == CYLINDER, -1.0, 1.0)[:, None, None]
     if not geometric:
-        geo = np.zeros_like(geo)
+        # keep the die-wall term: it is positive semi-definite, unlike that of a pair
+        geo = np.where((kind == CYLINDER)[:, None, None], geo, 0.0)
     B_kk = sign_kk * geo
     B_ko = -geo
     if k_stiff is not None:
@@ -306,6 +318,11 @@ def _carry_forces(previous: Contacts | None, P_previous: NDArray | None, contact
     return P
 
 
+def _unloaded(contacts: Contacts, R_min: float) -> bool:
+    """True when no contact is closed by more than :data:`_TOUCH` of the smallest radius."""
+    return bool(np.max(contacts.gamma, initial=-np.inf) <= _TOUCH * R_min)
+
+
 def solve_step(
     spheres: Spheres,
     walls: list,
@@ -316,6 +333,8 @@ def solve_step(
     previous: StepResult | None = None,
     trust_radius: float | None = None,
     margin: float | None = None,
+    regularisation: float = _REGULARISATION,
+    linear_solver: LinearSolver | None = None,
 ) -> StepResult:
     """Solve the force balance of one load step from the current particle positions.
 
@@ -331,24 +350,36 @@ def solve_step(
     max_iter : int
         Newton iterations before the step is declared failed.
     previous : StepResult, optional
-        Converged previous step; its forces start the nonlocal iteration.
+        Converged previous step; its forces start the nonlocal iteration, its candidate list
+        and linear solver are reused.
     trust_radius : float, optional
         Largest displacement of a particle in one iteration, mm; default a quarter of the
         smallest radius.
     margin : float, optional
         Candidate-contact gap, mm; default half the smallest radius.
+    regularisation : float
+        Floppy-mode shift :math:`\\mu` relative to the mean contact stiffness (changes the
+        Newton steps only, not the converged state).
+    linear_solver : LinearSolver, optional
+        Solver of the Newton steps; default that of ``previous`` or a new one.
 
     Returns
     -------
     StepResult
-        ``converged`` tells whether ``tol`` was met.
+        ``converged`` tells whether ``tol`` was met; ``unloaded`` whether the walls leave the
+        packing without load (all forces are then exactly zero).
     """
     R_min = float(spheres.radius.min())
     margin = 0.5 * R_min if margin is None else margin
     rho_max = 0.25 * R_min if trust_radius is None else trust_radius
     rho = rho_max
+    if linear_solver is None:
+        linear_solver = previous.linear_solver if previous is not None else None
+    solver = LinearSolver() if linear_solver is None else linear_solver
     work = Spheres(spheres.position.copy(), spheres.radius, spheres.E, spheres.nu)
     system = _System(work, walls, law, margin)
+    if previous is not None and previous.pairs is not None:
+        system.pairs, system.anchor = previous.pairs, previous.anchor
     N3 = 3 * len(spheres)
     x = spheres.position.copy()
     P = None
@@ -361,10 +392,16 @@ def solve_step(
             ContactLaw("hertz"),
             tol=tol,
             max_iter=max_iter,
+            previous=previous,
             trust_radius=trust_radius,
             margin=margin,
+            regularisation=regularisation,
+            linear_solver=solver,
         )
+        if hertz.unloaded:
+            return hertz
         x = hertz.position.copy()
+        system.pairs, system.anchor = hertz.pairs, hertz.anchor
     contacts = system.contacts(x)
     if law.nonlocal_:
         P = evaluate_law(contacts.gamma, contacts)[1]
@@ -377,29 +414,40 @@ def solve_step(
     out = system.evaluate(x, P, contacts, True)
     res = relative_residual(out["r"][:N3], out["r_law"], out["P"])
     iterations = 0
-    while res > tol and iterations < max_iter:
+    unloaded = _unloaded(contacts, R_min)
+    lam = regularisation
+    while res > tol and iterations < max_iter and not unloaded:
         iterations += 1
         merit = _merit(out, contacts, energy)
         norm = np.linalg.norm(out["r"])
         accepted = False
-        # full Newton, then the positive semi-definite material stiffness; for Hertz a last
-        # try with the residual norm once the energy decrease is below round-off
-        tries = (
-            ((True, True), (False, True), (True, False))
-            if energy
-            else ((True, False), (False, False))
-        )
+        # Hertz: the positive semi-definite material stiffness (a descent direction of the
+        # energy) and, once the energy decrease is below round-off, the residual norm as the
+        # merit; nonlocal: full Newton, then the material stiffness
+        if energy:
+            tries = ((False, True), (False, False))
+            if N3 <= solver.direct_max:
+                tries += ((True, False),)
+        else:
+            tries = ((True, False), (False, False))
+        rattler = _rattlers(contacts, out["k"], len(spheres)) if energy else None
         for geometric, by_energy in tries:
             J = out["J"] if geometric else system.evaluate(x, P, contacts, True, False)["J"]
             active = out["k"][out["k"] > 0]
-            mu = _REGULARISATION * (active.mean() if active.size else float(work.E.mean() * R_min))
-            shift = sp.diags(np.r_[np.full(N3, -mu), np.zeros(J.shape[0] - N3)], format="csc")
-            try:
-                step = splu((J + shift).tocsc()).solve(-out["r"])
-            except RuntimeError:
+            k_mean = active.mean() if active.size else float(work.E.mean() * R_min)
+            shift = np.r_[np.full(N3, lam * k_mean), np.zeros(J.shape[0] - N3)]
+            if rattler is not None:
+                # a particle without a closed contact has no stiffness and no residual: its
+                # rows are replaced by the identity (times a stiffness), so it stays put
+                shift[:N3] = np.where(np.repeat(rattler, 3), k_mean, shift[:N3])
+            A = (-J + sp.diags(shift, format="csc")).tocsc()
+            step = solver.solve(A, out["r"], symmetric=energy and not geometric)
+            if step is None:
                 continue
-            if not np.all(np.isfinite(step)):
-                continue
+            if rattler is not None:
+                step[:N3][np.repeat(rattler, 3)] = 0.0
+            if by_energy and float(out["r"] @ step[:N3]) <= 0.0:
+                continue  # not a descent direction of the energy
             longest = np.max(np.linalg.norm(step[:N3].reshape(-1, 3), axis=1), initial=0.0)
             if longest > rho:
                 step = step * (rho / longest)
@@ -422,11 +470,35 @@ def solve_step(
             if accepted:
                 break
         if not accepted:
+            # Levenberg-Marquardt: a larger shift turns the step towards the force residual
+            # (steepest descent of the energy), away from the floppy modes
+            if lam < 1e2:
+                lam *= 100.0
+                continue
             break
+        lam = max(regularisation, 0.1 * lam) if alpha == 1.0 else lam
         rho = min(rho_max, 2.0 * rho) if alpha == 1.0 else max(0.5 * rho, 1e-6 * rho_max)
         x, contacts, P = x_try, c_try, P_try
-        out = system.evaluate(x, P, contacts, True)
-        res = relative_residual(out["r"][:N3], out["r_law"], out["P"])
+        unloaded = _unloaded(contacts, R_min) and not law.nonlocal_
+        if not unloaded:
+            out = system.evaluate(x, P, contacts, True)
+            res = relative_residual(out["r"][:N3], out["r_law"], out["P"])
+    if unloaded:
+        C = len(contacts)
+        return StepResult(
+            position=x,
+            contacts=contacts,
+            force=np.zeros(C),
+            radius=np.zeros(C),
+            gamma_eff=contacts.gamma.copy(),
+            residual=0.0,
+            iterations=iterations,
+            converged=True,
+            unloaded=True,
+            pairs=system.pairs,
+            anchor=system.anchor,
+            linear_solver=solver,
+        )
     return StepResult(
         position=x,
         contacts=contacts,
@@ -436,4 +508,16 @@ def solve_step(
         residual=res,
         iterations=iterations,
         converged=bool(res <= tol),
+        pairs=system.pairs,
+        anchor=system.anchor,
+        linear_solver=solver,
     )
+
+
+def _rattlers(contacts: Contacts, k: NDArray, n: int) -> NDArray:
+    """(N,) bool: particles without a closed contact (no stiffness, no force)."""
+    closed = k > 0
+    touched = np.bincount(contacts.i[closed], minlength=n)
+    pair = closed & (contacts.j >= 0)
+    touched = touched + np.bincount(contacts.j[pair], minlength=n)
+    return touched == 0
