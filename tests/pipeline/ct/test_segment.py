@@ -112,10 +112,7 @@ def test_ring_removal_reduces_rings(tmp_path, small_labels, small_spec):
 
         engine = ChunkEngine(stack, survey, settings)
         unsmoothed = np.stack(
-            [
-                engine.corrected(engine._prepare(z, z + 1), 0)
-                for z in range(stack.shape[0])
-            ]
+            [engine.corrected(engine._prepare(z, z + 1), 0) for z in range(stack.shape[0])]
         )
         error = np.sqrt(np.mean((unsmoothed - clean)[inside] ** 2))
         if not removal:
