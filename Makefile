@@ -16,6 +16,12 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
+# The benchmarks also need the bench extras (LAMMPS + MPICH for the packing peer run).
+BENCH_STAMP := $(VENV)/.compax-bench-installed
+$(BENCH_STAMP): pyproject.toml $(STAMP)
+	$(BIN)/python -m pip install --quiet -e ".[test,bench]"
+	touch $(BENCH_STAMP)
+
 demo: setup
 	$(BIN)/compax demo-data --config config/config.yaml
 	$(BIN)/snakemake --cores $(CORES)
@@ -26,7 +32,7 @@ test: setup
 	$(BIN)/python -m pytest
 
 # Every benchmark runs, even after one misses its target; the exit status says if any did.
-bench: setup
+bench: $(BENCH_STAMP)
 	@status=0; for script in tests/benchmarks/bench_*.py; do \
 		echo "== $$script"; $(BIN)/python $$script || status=1; done; exit $$status
 

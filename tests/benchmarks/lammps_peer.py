@@ -224,7 +224,6 @@ atom_style      sphere
 atom_modify     map array
 boundary        f f f
 comm_modify     vel yes
-newton          off
 read_data       {s["data_file"]}
 
 pair_style      granular
@@ -325,7 +324,8 @@ def run_lammps(
         :math:`\pi R_\mathrm{die}^2 z_\mathrm{punch}`), ``punch_pressure_MPa`` (force of the
         particles on the top punch over the die cross-section), ``bottom_pressure_MPa``,
         ``wall_pressure_MPa`` (die), ``kinetic_energy`` (J), ``punch_work_J`` (work of the
-        punch so far), ``time_s`` (simulated), ``wall_time_s`` (LAMMPS wall clock),
+        punch so far), ``time_s`` (simulated, mid-window), ``wall_time_s`` (LAMMPS's
+        ``cpu`` thermo keyword: wall clock since the start of the run),
         ``height_mm``.  ``curve.attrs`` holds the ``info`` dict.
     info : dict
         ``wall_time_s`` (whole LAMMPS process), ``time_steps``, ``time_step_s``,
