@@ -7,6 +7,8 @@ import numpy as np
 from scipy import ndimage
 from skimage.filters import threshold_otsu
 
+from pipeline.ct._preprocess import to_gray8
+
 _COARSE_TARGET = 320
 
 
@@ -15,8 +17,8 @@ def air_threshold(planes: np.ndarray) -> float:
 
     Parameters
     ----------
-    planes : (N, Y, X) float32 ndarray
-        Sample slices on the 8-bit scale.
+    planes : (N, Y, X) ndarray
+        Sample slices (uint8, uint16 or already on the 8-bit scale as float).
 
     Returns
     -------
@@ -26,7 +28,10 @@ def air_threshold(planes: np.ndarray) -> float:
         the binder off the surface; halfway down to the air peak keeps the binder while
         the box filter keeps noise out.
     """
-    smoothed = ndimage.uniform_filter(planes.astype(np.float32), size=(1, 3, 3))[:, ::2, ::2]
+    # One slice at a time: 12 full-size float slices would cost 300 MB.
+    smoothed = np.stack(
+        [ndimage.uniform_filter(to_gray8(np.asarray(p)), size=3)[::2, ::2] for p in planes]
+    )
     otsu = float(threshold_otsu(smoothed))
     below = smoothed[smoothed < otsu]
     hist, edges = np.histogram(below, bins=64)

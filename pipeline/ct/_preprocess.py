@@ -71,6 +71,8 @@ def to_gray8(block: np.ndarray) -> np.ndarray:
         return block.astype(np.float32)
     if block.dtype == np.uint16:
         return block.astype(np.float32) * np.float32(1 / 256)
+    if np.issubdtype(block.dtype, np.floating):
+        return block.astype(np.float32, copy=False)
     raise InputError(f"gray values: expected uint8 or uint16, got {block.dtype}")
 
 

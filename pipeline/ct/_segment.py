@@ -47,6 +47,7 @@ from pipeline.ct._stream import (
     PRIMARY_LEVELS_PER_GRAY,
     ChunkEngine,
     ElementMaps,
+    label_counts,
 )
 from pipeline.ct._tessellation import PHASES, SpecimenAxis, TessellationAccumulator, fit_axis
 from pipeline.ct._thresholds import FractionThresholds, GrayHistogram, fraction_thresholds
@@ -177,8 +178,8 @@ def survey_scan(
         raise InputError(f"gray values: expected uint8 or uint16, got {dtype}")
     scale = 1.0 if dtype == np.uint8 else 1.0 / 256.0
     samples = np.unique(np.linspace(0, nz - 1, min(nz, n_samples)).round().astype(int))
-    sample_planes = np.stack([to_gray8(np.asarray(stack[int(z)])) for z in samples])
-    threshold = air_threshold(sample_planes)
+    sample_raw = np.stack([np.asarray(stack[int(z)]) for z in samples])
+    threshold = air_threshold(sample_raw)
     rho = rotation_radius((ny, nx), settings.rotation_center_yx)
     n_rho = int(rho.max()) + 1
     b = _coarse_factor((ny, nx))
@@ -227,8 +228,8 @@ def survey_scan(
     if cupping_coefficient is None:
         cupping_coefficient = 0.0
         if settings.cupping_correction:
-            planes = _ring_corrected(sample_planes, samples, ring_signals, rho)
-            masks = np.stack([mask.slice(int(z)) for z in samples])
+            planes = _ring_corrected(sample_raw, samples, ring_signals, rho)
+            masks = (mask.slice(int(z)) for z in samples)
             centers = np.array([axis.at(z) for z in samples])
             cupping_coefficient = fit_cupping(planes, masks, centers, radius)
     return ScanSurvey(
@@ -275,11 +276,10 @@ def _progress(iterable, what: str, enabled: bool | None):
     )
 
 
-def _ring_corrected(block, z_indices, ring_signals, rho) -> np.ndarray:
-    out = block.copy()
+def _ring_corrected(raw, z_indices, ring_signals, rho):
+    """Ring-corrected sample slices on the 8-bit scale, one at a time (a generator)."""
     for k, z in enumerate(z_indices):
-        out[k] -= ring_signals[int(z) // CHUNK][rho]
-    return out
+        yield to_gray8(raw[k]) - ring_signals[int(z) // CHUNK][rho]
 
 
 def _chunks(nz: int) -> list[tuple[int, int]]:
@@ -561,7 +561,7 @@ def _label_chunk(engine, z0, z1, keys, al_key, use_al, geometry, writer, picture
     labels, tess, prepared = engine.labels(z0, z1, keys, al_key, use_al, geometry)
     if writer is not None:
         writer.write(z0, labels)
-    counts = np.bincount(labels.ravel(), minlength=5)[:5].astype(np.int64)
+    counts = label_counts(labels)
     picked = pictures.pick(engine, z0, labels, prepared)
     return counts, tess, picked, (labels if keep else None)
 
@@ -583,9 +583,9 @@ class _Pictures:
             z = z0 + k
             column = int(round(self.axis.at(z)[1]))
             picked["axial_labels"].append(labels[k, :, column].copy())
-            picked["axial_gray"].append(engine.corrected(prepared, k)[:, column])
+            picked["axial_gray"].append(engine.corrected(prepared, k, column))
             if z in self.disc_middles:
-                picked["transverse"][z] = (labels[k].copy(), engine.smoothed(prepared, k))
+                picked["transverse"][z] = (labels[k].copy(), engine.corrected(prepared, k))
         return picked
 
     def merge(self, picked: dict) -> None:

@@ -196,6 +196,18 @@ def fused_chunk(
                             tess[t, disc[k], e, phase] += 1
 
 
+@numba.njit(cache=True, parallel=True)
+def label_counts(labels):
+    """Voxels per label 0 … 4 (np.bincount would cast the uint8 slab to 8-byte ints)."""
+    n = labels.shape[0]
+    local = np.zeros((n, 5), dtype=np.int64)
+    for k in numba.prange(n):
+        for y in range(labels.shape[1]):
+            for x in range(labels.shape[2]):
+                local[k, labels[k, y, x]] += 1
+    return local.sum(axis=0)
+
+
 class ChunkEngine:
     """Per-chunk work of a scan: everything a chunk needs is derived from the survey.
 
@@ -357,13 +369,16 @@ class ChunkEngine:
         )
         return labels, (None if geometry is None else tess.sum(axis=0)), prepared
 
-    def corrected(self, prepared, k: int) -> np.ndarray:
-        """Unsmoothed corrected gray values of output slice ``k`` of a prepared chunk."""
+    def corrected(self, prepared, k: int, column: int | None = None) -> np.ndarray:
+        """Unsmoothed corrected gray values of output slice ``k`` (or one of its columns)."""
         raw, first, _, cmaps, _, own = prepared[:6]
-        return raw[first + k].astype(np.float32) * np.float32(self.scale) + cmaps[own[k]]
+        if column is None:
+            return raw[first + k].astype(np.float32) * np.float32(self.scale) + cmaps[own[k]]
+        values = raw[first + k, :, column].astype(np.float32) * np.float32(self.scale)
+        return values + cmaps[own[k], :, column]
 
     def smoothed(self, prepared, k: int) -> np.ndarray:
-        """Smoothed corrected gray values of output slice ``k`` (for pictures)."""
+        """Smoothed corrected gray values of output slice ``k`` (checks and pictures)."""
         from pipeline.ct._preprocess import gaussian_smooth
 
         raw, first, _, _, smaps, _, mix_index, mix_weight = prepared[:8]
@@ -371,10 +386,8 @@ class ChunkEngine:
         lo, hi = max(z - self.halo, 0), min(z + self.halo + 1, raw.shape[0])
         block = raw[lo:hi].astype(np.float32) * np.float32(self.scale)
         out = gaussian_smooth(block, self.settings.smoothing_sigma_vox, keep=(z - lo, z - lo + 1))
-        mixed = (
-            mix_weight[k, 0] * smaps[mix_index[k, 0]] + mix_weight[k, 1] * smaps[mix_index[k, 1]]
-        )
-        return out[0] + mixed
+        mixed = mix_weight[k, 0] * smaps[mix_index[k, 0]]
+        return out[0] + mixed + mix_weight[k, 1] * smaps[mix_index[k, 1]]
 
 
 class ElementMaps:

@@ -68,7 +68,11 @@ class ZarrLabelWriter:
             import zarr
 
             self._array = zarr.open_array(self.path, mode="r+")
-        self._array[z0 : z0 + labels.shape[0]] = labels
+        # One row of chunks at a time: zarr encodes a call's chunks concurrently, and a
+        # whole 32-slice slab of a full scan would hold ~0.5 GB of buffers at once.
+        step = self._array.chunks[1]
+        for y0 in range(0, labels.shape[1], step):
+            self._array[z0 : z0 + labels.shape[0], y0 : y0 + step] = labels[:, y0 : y0 + step]
 
     def close(self) -> None:
         self._array = None
