@@ -12,7 +12,10 @@ Run ``python tests/benchmarks/lammps_peer.py --packing results/bench/packing/pac
 --target 0.85``; without that file it builds a packing of ``--n`` spheres with
 :func:`contact.packing.random_packing` (saved as ``packing_<n>.npz`` beside it).  ``--compax``
 also compacts the packing with :func:`contact.packing.die_compaction` (Hertz) and prints the
-comparison; ``--speed-check`` repeats the LAMMPS run at half the punch speed.
+comparison; ``--speed-check`` repeats the LAMMPS run at half the punch speed (quasi-static
+check); ``--ensemble K`` adds K runs from starts jittered by 1e-6 of the smallest radius and
+prints the scatter of the punch pressure.  LAMMPS runs single-process by default;
+``--nprocs 2`` runs it under the wheel's ``mpirun`` (MPICH).
 
 Units
 -----
@@ -31,7 +34,7 @@ is the Hertz law of thesis Eq. 1.1 with :math:`\gamma = \delta` and
 :math:`R^* = R_iR_j/(R_i+R_j)`, as in :mod:`contact.hertz`.  For a wall LAMMPS treats the wall
 as made of the same material as the particle, :math:`E^* = E/(2(1-\nu^2))`; compax's walls are
 rigid, :math:`E^* = E/(1-\nu^2)` (``contact/packing/_contacts.py``), so the wall fixes get the
-modulus ``2 E``.  Both were checked against the closed form to machine precision.  The die wall
+modulus ``2 E``.  :func:`contact_check` compares both with the closed form.  The die wall
 differs from compax in one respect: ``fix wall/gran/region`` gives a concave cylinder the
 curvature radius :math:`-2R_\mathrm{die}`, i.e. :math:`R^* = R/(1 - R/(2R_\mathrm{die}))`, while
 compax treats the die as flat; for the 106-355 µm cut at 1,000 spheres the largest spheres'
@@ -61,6 +64,7 @@ REPORT_DENSITIES = (0.65, 0.70, 0.75, 0.80, 0.85)
 
 __all__ = [
     "compare",
+    "contact_check",
     "hertz_time_step",
     "load_packing",
     "main",
@@ -261,6 +265,72 @@ run             {s["steps"]}
 """
 
 
+def contact_check(E: float, nu: float, R: float, die_radius: float) -> dict:
+    r"""Static LAMMPS forces of the three contact kinds against the Hertz closed form.
+
+    One sphere of radius ``R`` (mm) presses with overlap :math:`\delta = 10^{-2}R` on the
+    bottom punch, one on the die wall, and two such spheres on each other; ``run 0`` evaluates
+    the forces with the settings of :func:`run_lammps`.
+
+    Returns
+    -------
+    dict
+        ``pair``, ``bottom`` and ``die``: LAMMPS force over compax's Hertz force
+        :math:`\tfrac43 E^* R^{*1/2}\delta^{3/2}` (Eq. 1.1; pair :math:`E^* = E/(2(1-\nu^2))`,
+        :math:`R^* = R/2`; rigid wall :math:`E^* = E/(1-\nu^2)`, :math:`R^* = R`), and
+        ``die_expected``, the ratio the die curvature :math:`-2R_\mathrm{die}` of
+        ``fix wall/gran/region`` should give.
+    """
+    r, Rd, d = R * M_PER_MM, die_radius * M_PER_MM, 1.0e-2 * R * M_PER_MM
+    E_Pa = E * PA_PER_MPA
+    contact = "hertz/material {E:.10e} 0.5 {nu} tangential linear_nohistory 0 0 damping tsuji"
+    script = f"""units si
+atom_style sphere
+atom_modify map array
+boundary f f f
+region box block {-1.1 * Rd} {1.1 * Rd} {-1.1 * Rd} {1.1 * Rd} {-r} {8 * r}
+create_box 1 box
+create_atoms 1 single 0 0 {r - d:.16e} units box
+create_atoms 1 single {Rd - r + d:.16e} 0 {4 * r:.16e} units box
+create_atoms 1 single {-0.5 * Rd:.16e} 0 {3 * r:.16e} units box
+create_atoms 1 single {-0.5 * Rd:.16e} 0 {5 * r - 2 * d:.16e} units box
+set group all diameter {2 * r:.16e}
+set group all density 1000
+comm_modify vel yes
+pair_style granular
+pair_coeff * * {contact.format(E=E_Pa, nu=nu)}
+region die cylinder z 0 0 {Rd:.16e} INF INF side in units box
+fix bottom all wall/gran granular {contact.format(E=2 * E_Pa, nu=nu)} zplane 0.0 NULL
+fix die all wall/gran/region granular {contact.format(E=2 * E_Pa, nu=nu)} region die
+variable f1 equal fz[1]
+variable f2 equal -fx[2]
+variable f3 equal -fz[3]
+run 0
+print "FORCES ${{f1}} ${{f2}} ${{f3}}"
+"""
+    with tempfile.TemporaryDirectory(prefix="compax-lammps-check-") as work:
+        (Path(work) / "in.check").write_text(script)
+        proc = subprocess.run(
+            lammps_command() + ["-in", "in.check", "-log", "none", "-nocite"],
+            cwd=work,
+            capture_output=True,
+            text=True,
+        )
+    line = [t for t in proc.stdout.splitlines() if t.startswith("FORCES")]
+    if proc.returncode != 0 or not line:
+        raise RuntimeError(f"LAMMPS contact check failed:\n{proc.stdout[-2000:]}{proc.stderr}")
+    bottom, die, pair = (float(v) for v in line[-1].split()[1:])
+    E_wall = E_Pa / (1.0 - nu**2)
+    hertz_wall = 4.0 / 3.0 * E_wall * np.sqrt(r) * d**1.5
+    hertz_pair = 4.0 / 3.0 * 0.5 * E_wall * np.sqrt(0.5 * r) * (2.0 * d) ** 1.5
+    return {
+        "pair": float(pair / hertz_pair),
+        "bottom": float(bottom / hertz_wall),
+        "die": float(die / hertz_wall),
+        "die_expected": float(np.sqrt(1.0 / (1.0 - r / (2.0 * Rd)))),
+    }
+
+
 # --------------------------------------------------------------------------- the run
 def run_lammps(
     x,
@@ -280,6 +350,8 @@ def run_lammps(
     cundall: float = 0.7,
     samples: int = 400,
     nprocs: int = 1,
+    jitter: float = 0.0,
+    seed: int = 0,
 ) -> tuple[pd.DataFrame, dict]:
     r"""Compact a sphere packing in a cylindrical die with LAMMPS to ``target_density``.
 
@@ -316,6 +388,12 @@ def run_lammps(
         Number of recorded rows; each is the average over its window of time steps.
     nprocs : int
         MPI processes (``mpirun -np``); 1 runs the serial ``lmp``.
+    jitter, seed : float, int
+        Move every centre by a random vector of length ``jitter`` times the smallest radius
+        (``numpy.random.default_rng(seed)``).  Rearrangements of a frictionless packing are
+        instabilities: perturbations as small as round-off (``newton on`` against ``off``)
+        change the punch pressure of a 1,000-sphere run by several percent, so an ensemble of
+        jittered runs measures the scatter of the LAMMPS curve.
 
     Returns
     -------
@@ -340,6 +418,9 @@ def run_lammps(
     """
     x = np.asarray(x, dtype=float).reshape(-1, 3)
     R = np.asarray(R, dtype=float).ravel()
+    if jitter > 0:
+        step = np.random.default_rng(seed).normal(size=x.shape)
+        x = x + jitter * R.min() * step / np.linalg.norm(step, axis=1, keepdims=True)
     volume = float(np.sum(4.0 / 3.0 * np.pi * R**3))
     area = np.pi * die_radius**2
     rho0 = volume / (area * height)
@@ -438,6 +519,8 @@ def run_lammps(
         "restitution": restitution,
         "cundall": cundall,
         "sample_steps": sample,
+        "jitter": jitter,
+        "seed": seed,
     }
     curve.attrs.update(info)
     return curve, info
@@ -612,6 +695,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--speed", type=float, default=None, help="punch speed, m/s")
     parser.add_argument("--nprocs", type=int, default=1)
     parser.add_argument("--speed-check", action="store_true", help="rerun at half the speed")
+    parser.add_argument(
+        "--ensemble", type=int, default=0, help="extra runs with jittered starts (scatter)"
+    )
     parser.add_argument("--compax", action="store_true", help="compare with die_compaction")
     parser.add_argument("--steps", type=int, default=20, help="compax loading steps")
     args = parser.parse_args(argv)
@@ -622,6 +708,12 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"packing {path}: {pk['R'].size} spheres, E = {pk['E']:g} MPa, nu = {pk['nu']:g}, "
         f"die radius {pk['die_radius']:.4g} mm, height {pk['height']:.4g} mm"
+    )
+    check = contact_check(pk["E"], pk["nu"], float(pk["R"].max()), pk["die_radius"])
+    print(
+        "contact check (LAMMPS / Hertz closed form, largest sphere): "
+        f"pair {check['pair']:.6f}, bottom punch {check['bottom']:.6f}, die {check['die']:.6f} "
+        f"(die curvature -2 R_die expects {check['die_expected']:.6f})"
     )
     curve, info = run_lammps(*geometry, args.target, punch_speed=args.speed, nprocs=args.nprocs)
     _print_run("LAMMPS", curve, info)
@@ -645,6 +737,30 @@ def main(argv: list[str] | None = None) -> int:
                 + ", ".join(f"{c:+.2%} at {r:.2f}" for r, c in zip(grid, change, strict=True))
             )
         slow.to_csv(path.with_name(path.stem + "_lammps_half_speed.csv"), index=False)
+
+    if args.ensemble:
+        rows = [pressure_at(curve, REPORT_DENSITIES)]
+        for k in range(1, args.ensemble + 1):
+            run, run_info = run_lammps(
+                *geometry,
+                args.target,
+                punch_speed=args.speed,
+                nprocs=args.nprocs,
+                jitter=1.0e-6,
+                seed=k,
+            )
+            print(f"  jittered run {k} (1e-6 R_min, seed {k}): {run_info['wall_time_s']:.1f} s")
+            rows.append(pressure_at(run, REPORT_DENSITIES))
+        p = np.array(rows)
+        mean, spread = p.mean(axis=0), p.std(axis=0, ddof=1)
+        print(
+            f"  ensemble of {p.shape[0]} runs, punch pressure mean ± std (MPa): "
+            + ", ".join(
+                f"{m:.4g} ± {sd:.2g} ({sd / m:.1%}) at {r:.2f}"
+                for r, m, sd in zip(REPORT_DENSITIES, mean, spread, strict=True)
+                if np.isfinite(m)
+            )
+        )
 
     if args.compax:
         from contact.packing import ContactLaw, Packing, Spheres, die_compaction
