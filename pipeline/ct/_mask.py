@@ -9,7 +9,9 @@ from skimage.filters import threshold_otsu
 
 from pipeline.ct._preprocess import to_gray8
 
-_COARSE_TARGET = 320
+_COARSE_TARGET = 200
+_CLOSING_PX = 16
+"""Closing radius in full-resolution pixels on the coarse grid (0.16 mm at 10 µm)."""
 
 
 def air_threshold(planes: np.ndarray) -> float:
@@ -43,7 +45,16 @@ def _coarse_factor(shape_yx: tuple[int, int]) -> int:
     return max(1, min(shape_yx) // _COARSE_TARGET)
 
 
-def slice_mask(plane: np.ndarray, threshold: float, *, closing_vox: int = 2) -> np.ndarray:
+def _closing(b: int, closing_vox: int | None) -> int:
+    """Closing radius in grid pixels: given, or about 16 full-resolution pixels (2 if b = 1)."""
+    if closing_vox is not None:
+        return closing_vox
+    return 2 if b == 1 else max(1, round(_CLOSING_PX / b))
+
+
+def slice_mask(
+    plane: np.ndarray, threshold: float, *, closing_vox: int | None = None
+) -> np.ndarray:
     """Specimen cross-section of one slice, internal pores included.
 
     Parameters
@@ -52,9 +63,10 @@ def slice_mask(plane: np.ndarray, threshold: float, *, closing_vox: int = 2) -> 
         Slice on the 8-bit scale.
     threshold : float
         Air/material threshold (:func:`air_threshold`).
-    closing_vox : int
-        Radius of the morphological closing that bridges surface pores and gaps (in
-        coarse pixels).
+    closing_vox : int, optional
+        Radius of the morphological closing that bridges surface pores and gaps, in
+        pixels of the grid the mask is built on (default: about 16 full-resolution
+        pixels on a coarse grid, 2 at full resolution).
 
     Returns
     -------
@@ -65,7 +77,7 @@ def slice_mask(plane: np.ndarray, threshold: float, *, closing_vox: int = 2) -> 
     Like CT-Analyser's shrink-wrap the boundary follows the specimen outline while
     pores inside are part of the VOI: material (box-filtered gray > threshold) → the
     largest connected component → closing → hole filling. Large slices are processed on
-    a block-mean grid of about 320² and only the boundary band is refined at full
+    a block-mean grid of about 200² and only the boundary band is refined at full
     resolution, which keeps the mask at a few ms per slice.
     """
     b = _coarse_factor(plane.shape)
@@ -74,20 +86,7 @@ def slice_mask(plane: np.ndarray, threshold: float, *, closing_vox: int = 2) -> 
         coarse = ndimage.uniform_filter(plane.astype(np.float32), size=3)
     else:
         coarse = _block_mean(plane, b)
-    material = coarse > threshold
-    material = ndimage.binary_opening(material)
-    labels, n = ndimage.label(material)
-    if n == 0:
-        return np.zeros(plane.shape, dtype=bool)
-    sizes = np.bincount(labels.ravel())
-    sizes[0] = 0
-    body = labels == int(np.argmax(sizes))
-    if closing_vox > 0:
-        pad = closing_vox + 1
-        body = np.pad(body, pad)
-        body = ndimage.binary_closing(body, ndimage.generate_binary_structure(2, 1), closing_vox)
-        body = body[pad:-pad, pad:-pad]
-    body = ndimage.binary_fill_holes(body)
+    body = coarse_body(coarse, threshold, _closing(b, closing_vox))
     if b == 1:
         return body
     inner = ndimage.binary_erosion(body)
@@ -196,42 +195,6 @@ def _band_inside(plane, scale, inner, outer, b, threshold, y, x, ny, nx):
 
 
 @numba.njit(cache=True, nogil=True)
-def _row_runs(plane, scale, inner, outer, b, threshold, y, starts, stops, n0, fill):
-    """Runs of one full-resolution row (counted, or written from index ``n0``)."""
-    ny, nx = plane.shape
-    cy, cx = inner.shape
-    n = 0
-    if y // b >= cy:
-        return 0
-    run_start = -1
-    for j in range(cx):
-        x0 = j * b
-        if inner[y // b, j]:
-            if run_start < 0:
-                run_start = x0
-        elif outer[y // b, j]:
-            for x in range(x0, x0 + b):
-                inside = _band_inside(plane, scale, inner, outer, b, threshold, y, x, ny, nx)
-                if inside and run_start < 0:
-                    run_start = x
-                elif not inside and run_start >= 0:
-                    if fill:
-                        starts[n0 + n], stops[n0 + n] = run_start, x
-                    n += 1
-                    run_start = -1
-        elif run_start >= 0:
-            if fill:
-                starts[n0 + n], stops[n0 + n] = run_start, x0
-            n += 1
-            run_start = -1
-    if run_start >= 0:
-        if fill:
-            starts[n0 + n], stops[n0 + n] = run_start, cx * b
-        n += 1
-    return n
-
-
-@numba.njit(cache=True, nogil=True)
 def band_runs(plane, scale, inner, outer, b, threshold):
     """Row runs of the full-resolution mask: coarse interior plus the refined band.
 
@@ -241,17 +204,73 @@ def band_runs(plane, scale, inner, outer, b, threshold):
     """
     ny = plane.shape[0]
     counts = np.zeros(ny, dtype=np.int64)
-    dummy = np.zeros(1, dtype=np.int32)
-    for y in range(ny):
-        counts[y] = _row_runs(plane, scale, inner, outer, b, threshold, y, dummy, dummy, 0, False)
-    total = counts.sum()
-    starts = np.empty(total, dtype=np.int32)
-    stops = np.empty(total, dtype=np.int32)
-    n0 = 0
-    for y in range(ny):
-        _row_runs(plane, scale, inner, outer, b, threshold, y, starts, stops, n0, True)
-        n0 += counts[y]
-    return counts, starts, stops
+    capacity = 4 * ny
+    while True:
+        starts = np.empty(capacity, dtype=np.int32)
+        stops = np.empty(capacity, dtype=np.int32)
+        n0 = 0
+        for y in range(ny):
+            room = capacity - n0
+            got = _row_runs_capped(
+                plane, scale, inner, outer, b, threshold, y, starts, stops, n0, room
+            )
+            if got < 0:
+                break
+            counts[y] = got
+            n0 += got
+        else:
+            return counts, starts[:n0].copy(), stops[:n0].copy()
+        capacity *= 4
+
+
+@numba.njit(cache=True, nogil=True)
+def _row_runs_capped(plane, scale, inner, outer, b, threshold, y, starts, stops, n0, room):
+    """Runs of row ``y`` written from ``n0``; −1 if more than ``room`` runs."""
+    ny, nx = plane.shape
+    cy, cx = inner.shape
+    i = y // b
+    if i >= cy:
+        return 0
+    n = 0
+    run_start = -1
+    limit = threshold / scale * 9.0
+    for j in range(cx):
+        x0 = j * b
+        if inner[i, j]:
+            if run_start < 0:
+                run_start = x0
+            continue
+        if not outer[i, j]:
+            if run_start >= 0:
+                if n >= room:
+                    return -1
+                starts[n0 + n], stops[n0 + n] = run_start, x0
+                n += 1
+                run_start = -1
+            continue
+        for x in range(x0, x0 + b):
+            if 0 < y < ny - 1 and 0 < x < nx - 1:
+                total = 0.0
+                for dy in range(-1, 2):
+                    for dx in range(-1, 2):
+                        total += plane[y + dy, x + dx]
+                inside = total > limit
+            else:
+                inside = _band_inside(plane, scale, inner, outer, b, threshold, y, x, ny, nx)
+            if inside and run_start < 0:
+                run_start = x
+            elif not inside and run_start >= 0:
+                if n >= room:
+                    return -1
+                starts[n0 + n], stops[n0 + n] = run_start, x
+                n += 1
+                run_start = -1
+    if run_start >= 0:
+        if n >= room:
+            return -1
+        starts[n0 + n], stops[n0 + n] = run_start, cx * b
+        n += 1
+    return n
 
 
 @numba.njit(cache=True, nogil=True)
@@ -283,7 +302,7 @@ def mask_runs(mask):
     return counts, starts, stops
 
 
-def coarse_body(coarse: np.ndarray, threshold: float, closing_vox: int = 2) -> np.ndarray:
+def coarse_body(coarse: np.ndarray, threshold: float, closing_vox: int) -> np.ndarray:
     """Specimen body on the grid ``coarse``: the steps of :func:`slice_mask` before refining."""
     material = ndimage.binary_opening(coarse > threshold)
     labels, n = ndimage.label(material)
@@ -309,7 +328,7 @@ def plane_runs(plane_raw: np.ndarray, coarse: np.ndarray | None, scale: float, t
     b = _coarse_factor(plane_raw.shape)
     if b == 1:
         return mask_runs(slice_mask(plane_raw.astype(np.float32) * np.float32(scale), threshold))
-    body = coarse_body(coarse, threshold)
+    body = coarse_body(coarse, threshold, _closing(b, None))
     inner = ndimage.binary_erosion(body)
     outer = ndimage.binary_dilation(body)
     return band_runs(np.ascontiguousarray(plane_raw), scale, inner, outer, b, threshold)
