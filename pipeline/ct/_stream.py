@@ -50,6 +50,21 @@ def _clamp(i, lo, hi):
     return min(max(i, lo), hi)
 
 
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _axpy_u(acc, src, w, a, b):
+    """acc[a:b] += w · src[a:b] for integer src (a 1D loop LLVM vectorises; the same loop
+    on 2D indices inside the parallel kernel stays scalar and is 3× slower)."""
+    for x in range(a, b):
+        acc[x] += w * np.float32(src[x])
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _axpy(acc, src, w, a, b):
+    """acc[a:b] += w · src[a:b] (float32)."""
+    for x in range(a, b):
+        acc[x] += w * src[x]
+
+
 @numba.njit(cache=True, parallel=True, fastmath=True)
 def fused_chunk(
     raw,
@@ -117,14 +132,10 @@ def fused_chunk(
             xa, xb = max(xa - r, 0), min(xb + r, nx)
             # z: 1D convolution of the raw rows of the band (edge-replicated).
             for yy in range(ya, yb):
-                iy = yy - ya
-                for x in range(xa, xb):
-                    zc[iy, x] = 0.0
+                acc = zc[yy - ya]
+                acc[xa:xb] = 0.0
                 for kk in range(-r, r + 1):
-                    zz = _clamp(zr + kk, 0, nzr - 1)
-                    wk = wz[kk + r]
-                    for x in range(xa, xb):
-                        zc[iy, x] += wk * np.float32(raw[zz, yy, x])
+                    _axpy_u(acc, raw[_clamp(zr + kk, 0, nzr - 1), yy], wz[kk + r], xa, xb)
             m0, m1 = mix_index[k, 0], mix_index[k, 1]
             a0, a1 = mix_weight[k, 0], mix_weight[k, 1]
             j = own_map[k]
@@ -134,13 +145,10 @@ def fused_chunk(
                     continue
                 # y: into the padded row buffer, over the columns of this row's runs.
                 ra, rb = max(starts[i0] - r, 0), min(stops[i1 - 1] + r, nx)
-                for x in range(ra, rb):
-                    row[x + r] = 0.0
+                inner = row[r : r + nx]
+                inner[ra:rb] = 0.0
                 for kk in range(-r, r + 1):
-                    iy = _clamp(y + kk, 0, ny - 1) - ya
-                    wk = w[kk + r]
-                    for x in range(ra, rb):
-                        row[x + r] += wk * zc[iy, x]
+                    _axpy(inner, zc[_clamp(y + kk, 0, ny - 1) - ya], w[kk + r], ra, rb)
                 if ra == 0:
                     for x in range(r):
                         row[x] = row[r]
@@ -150,12 +158,9 @@ def fused_chunk(
                 for i in range(i0, i1):
                     x0, x1 = starts[i], stops[i]
                     # x: only over the run.
-                    for x in range(x0, x1):
-                        xs[x] = 0.0
+                    xs[x0:x1] = 0.0
                     for kk in range(2 * r + 1):
-                        wk = w[kk]
-                        for x in range(x0, x1):
-                            xs[x] += wk * row[x + kk]
+                        _axpy(xs, row[kk : kk + nx], w[kk], x0, x1)
                     for x in range(x0, x1):
                         s = xs[x] + a0 * smaps[m0, y, x] + a1 * smaps[m1, y, x]
                         u = np.float32(raw[zr, y, x]) * scale32 + cmaps[j, y, x]
