@@ -190,10 +190,15 @@ def survey_scan(
     areas = np.zeros(nz, dtype=np.int64)
     centroids = np.full((nz, 2), np.nan)
     border = 0
+    buffer = np.empty((min(CHUNK, nz), ny, nx), dtype=dtype)  # reused: no page faults
     with ThreadPoolExecutor(numba.get_num_threads()) as pool:
         for g in _progress(range(n_groups), "survey", progress):
             z0, z1 = g * CHUNK, min((g + 1) * CHUNK, nz)
-            raw = np.ascontiguousarray(stack[z0:z1])
+            raw = buffer[: z1 - z0]
+            if hasattr(stack, "read_into"):
+                stack.read_into(z0, z1, raw)
+            else:
+                raw[:] = np.asarray(stack[z0:z1])
             coarse, sums = survey_planes(raw, scale, b, rho, n_rho, settings.ring_removal)
             runs = list(
                 pool.map(plane_runs, raw, coarse, [scale] * (z1 - z0), [threshold] * (z1 - z0))

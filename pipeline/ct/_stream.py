@@ -26,7 +26,6 @@ import numpy as np
 from pipeline.ct._preprocess import (
     PreprocessSettings,
     _convolve_yx,
-    cupping_offset,
     gaussian_weights,
     rotation_radius,
 )
@@ -35,6 +34,7 @@ from pipeline.ct._thresholds import _splitmix
 
 CHUNK = 32
 """Slices per chunk: one ring-artifact group, the z size of a label chunk."""
+_SLOTS = 4
 PRIMARY_LEVELS_PER_GRAY = 4
 """Quantisation of the smoothed gray value: 1/4 gray level (ties are broken by a hash, so
 the fractions are exact at any resolution; 4 keeps each thread's 1024 × 256 int32
@@ -48,6 +48,24 @@ _CENTER_TOLERANCE_VOX = 0.25
 @numba.njit(cache=True)
 def _clamp(i, lo, hi):
     return min(max(i, lo), hi)
+
+
+@numba.njit(cache=True, parallel=True)
+def _fill_correction(out, rho, ring, use_ring, cy, cx, r2_scale, coef, use_cup):
+    """``c(y, x) = −s(ρ) − b (min(r²/R², 1) − 1/2)``: ring and cupping correction
+    (:func:`ring_signal`, :func:`pipeline.ct._preprocess.cupping_offset`)."""
+    ny, nx = out.shape
+    half = np.float32(0.5)
+    for y in numba.prange(ny):
+        dy = np.float32(y) - cy
+        for x in range(nx):
+            value = np.float32(0.0)
+            if use_ring:
+                value -= ring[rho[y, x]]
+            if use_cup:
+                dx = np.float32(x) - cx
+                value -= coef * (min((dy * dy + dx * dx) / r2_scale, np.float32(1.0)) - half)
+            out[y, x] = value
 
 
 @numba.njit(cache=True, fastmath=True, inline="always")
@@ -228,19 +246,28 @@ class ChunkEngine:
 
     def __init__(self, stack, survey, settings: PreprocessSettings):
         self.stack, self.survey, self.settings = stack, survey, settings
-        dtype = np.dtype(getattr(stack, "dtype", np.uint8))
-        self.scale = 1.0 if dtype == np.uint8 else 1.0 / 256.0
+        dtype = getattr(stack, "dtype", None)
+        self.dtype = np.dtype(dtype if dtype is not None else np.asarray(stack[0]).dtype)
+        self.scale = 1.0 if self.dtype == np.uint8 else 1.0 / 256.0
         self.shape = tuple(int(s) for s in stack.shape)
         sigma = settings.smoothing_sigma_vox
         self.weights = gaussian_weights(sigma) if sigma > 0 else np.ones(1, dtype=np.float32)
         self.halo = (self.weights.size - 1) // 2
-        self._maps: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._rho = None
+        self._buffers: dict = {}
+        self._slot_of: dict[int, int] = {}
 
     def __getstate__(self):
         state = self.__dict__.copy()
-        state["_maps"], state["_rho"] = {}, None
+        state["_rho"], state["_buffers"], state["_slot_of"] = None, {}, {}
         return state
+
+    def _buffer(self, name: str, shape, dtype) -> np.ndarray:
+        """A buffer kept from chunk to chunk (fresh large allocations fault every page)."""
+        buffer = self._buffers.get(name)
+        if buffer is None or buffer.shape != tuple(shape) or buffer.dtype != np.dtype(dtype):
+            buffer = self._buffers[name] = np.empty(shape, dtype=dtype)
+        return buffer
 
     # ---------------------------------------------------------------- corrections
     @property
@@ -255,38 +282,58 @@ class ChunkEngine:
         z_mid = 0.5 * (group * CHUNK + min((group + 1) * CHUNK, nz) - 1)
         return self.survey.axis.at(z_mid)
 
-    def correction_maps(self, group: int) -> tuple[np.ndarray, np.ndarray]:
-        """Additive correction ``c_j`` of ring group ``j`` and its yx-smoothed map."""
-        if group in self._maps:
-            return self._maps[group]
+    def correction_maps(self, group: int, keep=()) -> int:
+        """Slot of ring group ``j``'s additive correction ``c_j`` and its yx-smoothed map.
+
+        The maps live in ``_SLOTS`` reused slots of two buffers; the group with the lowest
+        index not in ``keep`` is evicted when a new one is needed.
+        """
+        if group in self._slot_of:
+            return self._slot_of[group]
         ny, nx = self.shape[1:]
-        c = np.zeros((1, ny, nx), dtype=np.float32)
-        if self.settings.ring_removal:
-            c[0] -= self.survey.ring_signals[group][self.rho]
+        cslots = self._buffer("c", (_SLOTS, ny, nx), np.float32)
+        sslots = self._buffer("s", (_SLOTS, ny, nx), np.float32)
+        used = set(self._slot_of.values())
+        free = [k for k in range(_SLOTS) if k not in used]
+        if not free:
+            victim = min(g for g in self._slot_of if g not in keep)
+            free = [self._slot_of.pop(victim)]
+        slot = free[0]
+        ring = self.survey.ring_signals[group]
         coef = self.survey.cupping_coefficient
-        if self.settings.cupping_correction and coef != 0.0:
-            c[0] += cupping_offset(
-                (ny, nx), self.group_center(group), self.survey.radius_vox, coef
-            )
+        use_cup = bool(self.settings.cupping_correction and coef != 0.0)
+        cy, cx = self.group_center(group)
+        _fill_correction(
+            cslots[slot],
+            self.rho,
+            ring,
+            bool(self.settings.ring_removal),
+            np.float32(cy),
+            np.float32(cx),
+            np.float32(self.survey.radius_vox**2),
+            np.float32(coef),
+            use_cup,
+        )
         if self.halo:
-            s = np.empty_like(c)
-            _convolve_yx(c, self.weights, s)
+            _convolve_yx(cslots[slot : slot + 1], self.weights, sslots[slot : slot + 1])
         else:
-            s = c
-        if len(self._maps) >= 3:
-            self._maps.pop(min(self._maps))
-        self._maps[group] = (c[0], s[0])
-        return self._maps[group]
+            sslots[slot] = cslots[slot]
+        self._slot_of[group] = slot
+        return slot
 
     def _prepare(self, z0: int, z1: int):
         nz = self.shape[0]
         h0, h1 = max(z0 - self.halo, 0), min(z1 + self.halo, nz)
-        raw = np.ascontiguousarray(self.stack[h0:h1])
+        ny, nx = self.shape[1:]
+        buffer = self._buffer("raw", (CHUNK + 2 * self.halo, ny, nx), self.dtype)
+        raw = buffer[: h1 - h0]
+        if hasattr(self.stack, "read_into"):
+            self.stack.read_into(h0, h1, raw)
+        else:
+            raw[:] = np.asarray(self.stack[h0:h1])
         groups = list(range(h0 // CHUNK, (h1 - 1) // CHUNK + 1))
-        local = {g: n for n, g in enumerate(groups)}
-        maps = [self.correction_maps(g) for g in groups]
-        cmaps = np.stack([m[0] for m in maps])
-        smaps = np.stack([m[1] for m in maps])
+        local = {g: self.correction_maps(g, keep=groups) for g in groups}
+        cmaps, smaps = self._buffers["c"], self._buffers["s"]
         n_out = z1 - z0
         own = np.array([local[z // CHUNK] for z in range(z0, z1)], dtype=np.int64)
         mix_index = np.zeros((n_out, 2), dtype=np.int64)
@@ -344,7 +391,8 @@ class ChunkEngine:
         prepared = self._prepare(z0, z1)
         n_out = prepared[2]
         ny, nx = self.shape[1:]
-        labels = np.zeros((n_out, ny, nx), dtype=np.uint8)
+        labels = self._buffer("labels", (CHUNK, ny, nx), np.uint8)[:n_out]
+        labels[:] = 0
         n_threads = numba.get_num_threads()
         if geometry is None:
             emaps = np.full((1, ny, nx), -1, dtype=np.int16)

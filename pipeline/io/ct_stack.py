@@ -91,8 +91,19 @@ class CTStack:
             return self[key[0]][(slice(None), *key[1:])]
         raise TypeError("CTStack supports stack[z] and stack[z0:z1]")
 
-    def _read(self, z0: int, z1: int) -> np.ndarray:
-        out = np.empty((z1 - z0, *self.shape[1:]), dtype=self.dtype)
+    def read_into(self, z0: int, z1: int, out: np.ndarray) -> np.ndarray:
+        """Read slices z0 … z1 − 1 into ``out`` (C-contiguous, this stack's dtype).
+
+        Reusing one buffer for every slab avoids the page faults of a fresh allocation,
+        which on virtual machines cost as much as the read itself (~0.5 GB/s).
+        """
+        if out.shape != (z1 - z0, *self.shape[1:]) or out.dtype != self.dtype:
+            raise ValueError(f"read_into: expected a {(z1 - z0, *self.shape[1:])} buffer")
+        return self._read(z0, z1, out)
+
+    def _read(self, z0: int, z1: int, out: np.ndarray | None = None) -> np.ndarray:
+        if out is None:
+            out = np.empty((z1 - z0, *self.shape[1:]), dtype=self.dtype)
         g0 = self.first_slice + z0
         if self._files:
             for k, path in enumerate(self._files[g0 : g0 + (z1 - z0)]):
