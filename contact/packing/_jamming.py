@@ -259,6 +259,7 @@ def jam(
     *,
     overlap: float = 1e-2,
     max_bisections: int = 40,
+    max_steps: int = 20_000,
 ) -> tuple[NDArray, float]:
     r"""Lower or raise the top punch from ``height`` until the packing just jams.
 
@@ -274,6 +275,11 @@ def jam(
         Largest overlap of the result relative to the smallest radius.
     max_bisections : int
         Bisections of the punch height.
+    max_steps : int
+        FIRE steps per trial height.  Near the jamming height FIRE slows down critically
+        (the relaxation time diverges); a state still relaxing after ``max_steps`` is
+        classified by its current largest overlap, which bounds the cost of generating a
+        packing by about (bracketing + bisection steps) x ``max_steps`` FIRE steps.
 
     Returns
     -------
@@ -301,7 +307,16 @@ def jam(
     def state(x_start, h_start, h):
         y = x_start.copy()
         y[:, 2] *= h / h_start
-        return relax(y, R, die_radius, h, f_tol=f_tol, rel_tol=_REL_TOL, zero=0.1 * zero)
+        return relax(
+            y,
+            R,
+            die_radius,
+            h,
+            f_tol=f_tol,
+            rel_tol=_REL_TOL,
+            zero=0.1 * zero,
+            max_steps=max_steps,
+        )
 
     x_cur, worst = relax(x, R, die_radius, height, f_tol=f_tol, rel_tol=_REL_TOL, zero=0.1 * zero)
     h_cur = height

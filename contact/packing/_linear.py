@@ -99,6 +99,29 @@ class LinearSolver:
             self.stale = True
         return None
 
+    def preconditioner(self, M: sp.spmatrix):
+        """Callable :math:`\\mathbf{r} \\mapsto \\mathbf{M}^{-1}\\mathbf{r}` of an SPD matrix.
+
+        Sparse LU up to ``direct_max`` unknowns (exact), otherwise one V-cycle of the
+        smoothed-aggregation hierarchy, which is kept for later calls until
+        :meth:`report` marks it stale.  ``None`` if the factorisation fails.
+        """
+        if M.shape[0] <= self.direct_max:
+            try:
+                lu = splu(M.tocsc())
+            except RuntimeError:
+                return None
+            return lu.solve
+        M = M.tocsr()
+        if self.stale or self.hierarchy is None or self.hierarchy.levels[0].A.shape != M.shape:
+            self._setup(M)
+        return self.hierarchy.aspreconditioner(cycle="V").matvec
+
+    def report(self, iterations: int) -> None:
+        """Record the Krylov iterations of a preconditioned solve; too many rebuild the AMG."""
+        self.cg_iterations.append(int(iterations))
+        self.stale = self.stale or iterations > self.rebuild_after
+
     def _setup(self, A: sp.csr_matrix) -> None:
         n = A.shape[0]
         B = np.zeros((n, 3))

@@ -10,10 +10,16 @@ law of every contact:
           + \sum_{o} \frac{P_o}{n^\mathrm{NL}(\theta_{co}(\mathbf{x}))}\Big) = 0
 
 (for Hertz :math:`P_c = P_1(\gamma_c)` is substituted and only :math:`\mathbf{r}` remains).
-They are solved by Newton's method with the analytic sparse Jacobian, a sparse LU solve, a
-trust region on the particle displacements and a backtracking line search on
-:math:`\|\mathbf{r}\|_2`.  A nonlocal step starts from the Hertz equilibrium of the same
-walls, with :math:`P_c = P_n(\gamma_c)` there (or the previous step's force where larger): the
+For Hertz (one curvature term) the force balance is the stationarity of the elastic energy
+:math:`U = \sum_c \tfrac25 P_c\gamma_c`; a step in a die of spheres of one material is first
+relaxed by FIRE on that energy (:func:`_fire_predictor`, the rearrangements of the step), then
+minimised by a trust-region Newton method with the consistent, indefinite Hessian (normal
+stiffness plus the geometric term of every contact) and Steihaug-Toint CG (:mod:`._trust`,
+:func:`_minimise_energy`).  The nonlocal law (and Hertz with curvature terms) is solved by
+Newton's method with the analytic sparse Jacobian, a sparse LU solve, a trust region on the
+particle displacements and a backtracking line search on :math:`\|\mathbf{r}\|_2`.
+A nonlocal step starts from the Hertz equilibrium of the same walls, with
+:math:`P_c = P_n(\gamma_c)` there (or the previous step's force where larger): the
 rearrangements of a packing happen in the Hertz solve, whose merit is the elastic energy, and
 the coupled nonlocal Newton iteration only adds the force redistribution through
 :math:`\gamma_\mathrm{NL}`, which it resolves in about ten iterations.
@@ -47,8 +53,10 @@ from ._contacts import (
     evaluate_law,
     triplets,
 )
+from ._jamming import relax
 from ._linear import LinearSolver
-from ._model import ContactLaw, Spheres
+from ._model import ContactLaw, CylindricalDie, Plane, Spheres
+from ._trust import steihaug_cg
 
 __all__ = ["StepResult", "relative_residual", "solve_step"]
 
@@ -114,9 +122,17 @@ def _blocks(rb, cb, B, shape):
 
 
 def _force_balance(
-    contacts: Contacts, P: NDArray, k_stiff: NDArray | None, n_bodies: int, geometric: bool = True
+    contacts: Contacts,
+    P: NDArray,
+    k_stiff: NDArray | None,
+    n_bodies: int,
+    geometric: bool | str = True,
 ):
-    """Residual of the force balance and its Jacobian blocks (positions; forces if nonlocal)."""
+    """Residual of the force balance and its Jacobian blocks (positions; forces if nonlocal).
+
+    ``geometric``: True for the consistent Jacobian, False without the geometric term of the
+    pairs, ``"psd"`` with that term of the opposite sign.
+    """
     ec, ek, eo, es = _endpoints(contacts)
     n = contacts.n[ec]
     push = -(P[ec] * es)[:, None] * n
@@ -131,7 +147,11 @@ def _force_balance(
     # -P dn^k/dx: +P(I-nn)/d on (k, k) and -P(I-nn)/d on (k, other) for a pair; the die
     # normal turns the other way, -P(P2-nn)/rho on (k, k).
     sign_kk = np.where(kind == CYLINDER, -1.0, 1.0)[:, None, None]
-    if not geometric:
+    if geometric == "psd":
+        # the pair term with the opposite sign: k n(x)n + (P/d)(I - n(x)n), positive
+        # semi-definite (the preconditioner of the trust-region Newton method, :mod:`._trust`)
+        geo = np.where((kind == PAIR)[:, None, None], -geo, geo)
+    elif not geometric:
         # keep the die-wall term: it is positive semi-definite, unlike that of a pair
         geo = np.where((kind == CYLINDER)[:, None, None], geo, 0.0)
     B_kk = sign_kk * geo
@@ -411,12 +431,26 @@ def solve_step(
     # Hertz is the gradient of the elastic energy; its decrease is the merit of the line search
     # (Armijo on -r.step), otherwise the norm of the residual.
     energy = (not law.nonlocal_) and law.terms == 1
-    out = system.evaluate(x, P, contacts, True)
-    res = relative_residual(out["r"][:N3], out["r_law"], out["P"])
-    iterations = 0
-    unloaded = _unloaded(contacts, R_min)
+    if energy:
+        x, contacts = _fire_predictor(system, x, contacts, tol)
+        x, contacts, out, res, iterations, unloaded = _minimise_energy(
+            system,
+            x,
+            contacts,
+            solver,
+            tol=tol,
+            max_iter=max_iter,
+            longest_move=rho_max,
+            R_min=R_min,
+            regularisation=regularisation,
+        )
+    else:
+        out = system.evaluate(x, P, contacts, True)
+        res = relative_residual(out["r"][:N3], out["r_law"], out["P"])
+        iterations = 0
+        unloaded = _unloaded(contacts, R_min)
     lam = regularisation
-    while res > tol and iterations < max_iter and not unloaded:
+    while not energy and res > tol and iterations < max_iter and not unloaded:
         iterations += 1
         merit = _merit(out, contacts, energy)
         norm = np.linalg.norm(out["r"])
@@ -512,6 +546,153 @@ def solve_step(
         anchor=system.anchor,
         linear_solver=solver,
     )
+
+
+FIRE_TOL = 1e-6
+"""Relative force residual to which FIRE relaxes a Hertz step before the Newton iterations."""
+
+FIRE_STEPS = 200_000
+"""FIRE steps at most (a cap of 20,000 left rearrangements to Newton and was far slower)."""
+
+PRECONDITIONER_SHIFT = 1e-4
+"""Shift of the trust-region preconditioner relative to the mean contact stiffness: it bounds
+the physical size of steps along nearly floppy modes (particles held by tiny forces)."""
+
+
+def _die_geometry(walls: list) -> tuple[float, float] | None:
+    """(die radius, punch height) if ``walls`` are those of :func:`._die.die_walls`."""
+    if len(walls) != 3:
+        return None
+    bottom, top, die = walls
+    if not (isinstance(bottom, Plane) and isinstance(top, Plane)):
+        return None
+    if not isinstance(die, CylindricalDie) or np.any(die.centre != 0.0):
+        return None
+    up = np.array([0.0, 0.0, 1.0])
+    if not (np.allclose(bottom.normal, up) and np.allclose(top.normal, -up)):
+        return None
+    if bottom.point[2] != 0.0:
+        return None
+    return float(die.radius), float(top.point[2])
+
+
+def _fire_predictor(system: _System, x: NDArray, contacts: Contacts, tol: float):
+    r"""Relax a Hertz step in a die by FIRE before Newton (the rearrangements of the step).
+
+    For spheres of one material the jamming energy of :mod:`._jamming` is the Hertz energy of
+    Eqs 1.1-1.2 up to a constant factor (pair :math:`E^* = E/2(1-\nu^2)`, rigid wall twice
+    that), so its minimiser is the Hertz equilibrium.  FIRE (compiled) finds it through the
+    rearrangements of a load step far more cheaply than Newton iterations, whose trust region
+    must follow every change of the contact network; it stops at :data:`FIRE_TOL` of the mean
+    contact force or after :data:`FIRE_STEPS`, and the trust-region Newton method converges
+    from there.  Other walls,
+    mixtures or a start already within :data:`FIRE_TOL` are returned unchanged.
+    """
+    s = system.spheres
+    geometry = _die_geometry(system.walls)
+    if geometry is None or np.ptp(s.E) != 0.0 or np.ptp(s.nu) != 0.0 or tol >= FIRE_TOL:
+        return x, contacts
+    out = system.evaluate(x, None, contacts, False)
+    if relative_residual(out["r"], None, out["P"]) <= FIRE_TOL:
+        return x, contacts
+    R_min = float(s.radius.min())
+    y, _ = relax(
+        x, s.radius, *geometry, f_tol=1e-14 * R_min, rel_tol=FIRE_TOL, max_steps=FIRE_STEPS
+    )
+    return y, system.contacts(y)
+
+
+def _minimise_energy(
+    system: _System,
+    x: NDArray,
+    contacts: Contacts,
+    solver: LinearSolver,
+    *,
+    tol: float,
+    max_iter: int,
+    longest_move: float,
+    R_min: float,
+    regularisation: float,
+):
+    r"""Trust-region Newton minimisation of the Hertz energy (see :mod:`._trust`).
+
+    Each iteration solves the trust-region subproblem with the consistent Hessian
+    :math:`-\partial\mathbf{r}/\partial\mathbf{x}` by Steihaug-Toint CG, preconditioned
+    with the positive semi-definite stiffness ``geometric="psd"`` (plus :math:`\mu` times the
+    mean contact stiffness); a step moves no particle further than ``longest_move``.  The step
+    is accepted when the energy decrease is at least 5 % of the model's, or, once the predicted
+    decrease is below the round-off of the energy, when the force residual decreases.  A
+    rattler (no closed contact) is held in place by identity rows.
+
+    Returns
+    -------
+    x, contacts, out, residual, iterations, unloaded
+    """
+    N3 = 3 * system.N
+    out = system.evaluate(x, None, contacts, True)
+    res = relative_residual(out["r"], None, out["P"])
+    unloaded = _unloaded(contacts, R_min)
+    iterations = 0
+    delta = None
+    E_scale = float(system.spheres.E.mean() * R_min)
+    while res > tol and iterations < max_iter and not unloaded:
+        iterations += 1
+        k = out["k"]
+        active = k[k > 0]
+        k_mean = float(active.mean()) if active.size else E_scale
+        rattler = np.repeat(_rattlers(contacts, k, system.N), 3)
+        fix = sp.diags(np.where(rattler, k_mean, 0.0))
+        H = (-out["J"] + fix).tocsr()
+        J_psd = system.evaluate(x, None, contacts, True, "psd")["J"]
+        shift = max(regularisation, PRECONDITIONER_SHIFT) * k_mean
+        M = (-J_psd + fix + sp.diags(np.full(N3, shift))).tocsc()
+        precondition = solver.preconditioner(M)
+        if precondition is None:
+            break
+        g = -out["r"]
+        g[rattler] = 0.0
+        if delta is None:
+            # the radius of the preconditioned gradient step M^-1 g (a PSD Newton step)
+            delta = float(np.sqrt(max(g @ precondition(g), 0.0)))
+        p, norm_M, boundary, cg_iterations = steihaug_cg(
+            H,
+            g,
+            precondition,
+            delta,
+            rtol=float(np.clip(res, 1e-10, 0.1)),
+            maxiter=400,
+        )
+        solver.report(cg_iterations)
+        p[rattler] = 0.0
+        longest = float(np.max(np.linalg.norm(p.reshape(-1, 3), axis=1), initial=0.0))
+        if longest > longest_move:
+            p *= longest_move / longest
+            norm_M *= longest_move / longest
+            boundary = True
+        predicted = -float(g @ p + 0.5 * (p @ (H @ p)))
+        x_try = x + p.reshape(-1, 3)
+        c_try = system.contacts(x_try)
+        trial = system.evaluate(x_try, None, c_try, False)
+        U0, U1 = _merit(out, contacts, True), _merit(trial, c_try, True)
+        ratio = (U0 - U1) / predicted if predicted > 0.0 else -np.inf
+        roundoff = predicted <= 1e-11 * abs(U0)
+        accept = ratio > 0.05 or (
+            roundoff and np.linalg.norm(trial["r"]) < np.linalg.norm(out["r"])
+        )
+        good = accept if roundoff else ratio > 0.75
+        if not accept or (not roundoff and ratio < 0.25):
+            delta = 0.25 * norm_M
+        elif good and boundary:
+            delta = 2.0 * delta
+        if accept:
+            x, contacts = x_try, c_try
+            unloaded = _unloaded(contacts, R_min)
+            if not unloaded:
+                out = system.evaluate(x, None, contacts, True)
+                res = relative_residual(out["r"], None, out["P"])
+        elif delta <= 0.0 or not np.isfinite(delta):
+            break
+    return x, contacts, out, res, iterations, unloaded
 
 
 def _rattlers(contacts: Contacts, k: NDArray, n: int) -> NDArray:

@@ -10,7 +10,8 @@ Run ``python tests/benchmarks/bench_ct.py`` (``make bench``). Options:
 Each pipeline runs in its own child process so that its peak resident memory
 (``ru_maxrss``) is its own. Prints stage times, throughput and peak memory, then the
 ratios against the naive in-memory pipeline (whole volume, scipy.ndimage +
-scikit-image) on the same ≈1 Gvox stack.
+scikit-image + numpy, the same stages: mask, cupping correction, smoothing, thresholds,
+labels written, tessellation) on the same ≈1 Gvox stack.
 """
 
 from __future__ import annotations
@@ -117,8 +118,14 @@ def _streamed(path: str, out_dir: str, queue) -> None:
     )
 
 
-def _naive(path: str, queue) -> None:
-    """Whole-volume pipeline as a notebook would write it (scipy.ndimage, scikit-image)."""
+def _naive(path: str, out_dir: str, queue) -> None:
+    """The same stages on the whole volume, as a notebook would write them.
+
+    scipy.ndimage + scikit-image + numpy on the in-memory float32 volume: mask (threshold,
+    hole filling), cupping correction (radial quadratic fitted to the masked voxels),
+    3D Gaussian, quantile thresholds, labels written as a zlib TIFF, and the
+    disc × sector × ring tessellation by ``np.bincount`` over element indices.
+    """
     import tifffile
     from scipy import ndimage
     from skimage.filters import threshold_otsu
@@ -132,8 +139,15 @@ def _naive(path: str, queue) -> None:
     mask = ndimage.binary_fill_holes(ndimage.uniform_filter(volume, 3) > threshold)
     times["mask"] = time.perf_counter() - t
     t = time.perf_counter()
+    nz, ny, nx = volume.shape
+    yy, xx = np.mgrid[0:ny, 0:nx].astype(np.float32)
+    cy, cx = (ny - 1) / 2, (nx - 1) / 2
+    u = ((yy - cy) ** 2 + (xx - cx) ** 2) / (0.49 * ny) ** 2
+    sample = mask[::8]
+    coef = np.polyfit(np.broadcast_to(u, sample.shape)[sample], volume[::8][sample], 1)[0]
+    volume -= coef * (np.minimum(u, 1.0) - 0.5)
     smoothed = ndimage.gaussian_filter(volume, 1.0)
-    times["smoothing"] = time.perf_counter() - t
+    times["preprocessing"] = time.perf_counter() - t
     t = time.perf_counter()
     inside = smoothed[mask]
     cumulative = np.cumsum(list(TARGETS.values()))[:-1]
@@ -142,11 +156,25 @@ def _naive(path: str, queue) -> None:
     for bound in bounds:
         labels += mask & (smoothed > bound)
     times["thresholds+segmentation"] = time.perf_counter() - t
+    t = time.perf_counter()
+    tifffile.imwrite(Path(out_dir) / "naive_labels.tif", labels, compression="zlib")
+    times["write labels"] = time.perf_counter() - t
+    t = time.perf_counter()
+    voxel_mm = 0.01 * 2570 / ny  # the phantom cylinder scaled to the slice size
+    r_mm = np.hypot(yy - cy, xx - cx) * voxel_mm
+    ring = np.minimum((r_mm / (GEOMETRY["r_max_mm"] / 20)).astype(np.int64), 20)
+    sector = ((np.arctan2(yy - cy, xx - cx) + np.pi) / (2 * np.pi) * 20).astype(np.int64) % 20
+    element = (sector * 21 + ring) * 5
+    counts = np.zeros(3 * 420 * 5, dtype=np.int64)
+    for z in range(nz):  # slice by slice: a whole-volume int64 index would need 8 GB/Gvox
+        disc = z * 3 // nz
+        counts += np.bincount((element + labels[z] + disc * 2100).ravel(), minlength=6300)
+    times["tessellation"] = time.perf_counter() - t
     queue.put(
         {
             "times": times,
             "n_voxels": volume.size,
-            "labels_sum": int(labels.sum()),
+            "labels_sum": int(labels.sum()) + int(counts[0]),
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         }
     )
@@ -220,7 +248,7 @@ def main(argv=None) -> int:
             side = int(round((args.naive_gvox * 1e9 / n_slices) ** 0.5))
             small = write_stack(work / "naive.tif", n_slices, side)
             s = _in_child(_streamed, str(small), str(work / "out"))
-            n = _in_child(_naive, str(small))
+            n = _in_child(_naive, str(small), str(work / "out"))
             ts, tn = _print(f"streamed ({side}x{side}x{n_slices})", s), _print("naive", n)
             print(
                 f"\nratio naive/streamed: time {tn / ts:.2f}x, peak memory "

@@ -7,8 +7,13 @@ density 0.85 (budget 5 min at N = 10,000 on 2 cores), the nonlocal compaction wi
 curvature terms and radius correction to 0.9 (budget 15 min at N = 10,000), the cost per
 converged load sub-step and the largest residual; for the step-only sizes the cost of a few
 load steps; over all sizes, the exponent of the growth of the cost per step (target <= 1.2).
-It writes the compaction curves (netCDF, PNG) and the initial packing of the largest full size
-(``packing_<N>.npz``: x, R in mm, E, nu, die_radius, height) for the LAMMPS peer script.
+For every run it prints the median and largest number of Newton iterations per converged
+sub-step (target <= 10 for Hertz).  At N = 1000, when the ``lammps`` package is importable, the
+same packing is compacted by ``lammps_peer.run_lammps`` and ``lammps_peer.compare`` is printed:
+punch pressure at the compax steps where LAMMPS is quasi-static (target within 5 %) and the
+wall-time ratio.  It writes the compaction curves (netCDF, PNG) and the initial packing of
+the largest full size (``packing_<N>.npz``: x, R in mm, E, nu, die_radius, height) for the
+LAMMPS peer script.
 Exit status 1 if a target is missed; steps the solver could not reach are nan.
 """
 
@@ -29,6 +34,9 @@ HERTZ_BUDGET_S = 300.0
 NONLOCAL_BUDGET_S = 900.0
 EXPONENT_TARGET = 1.2
 LOADING_STEPS = 10
+NEWTON_TARGET = 10
+LAMMPS_TOLERANCE = 0.05
+LAMMPS_N = 1000
 
 
 class _StepTimer:
@@ -39,12 +47,14 @@ class _StepTimer:
         self.times: list[float] = []
         self.converged: list[bool] = []
         self.residuals: list[float] = []
+        self.iterations: list[int] = []
 
     def __call__(self, *args, **kwargs):
         start = time.perf_counter()
         result = self.solve(*args, **kwargs)
         self.times.append(time.perf_counter() - start)
         self.converged.append(result.converged)
+        self.iterations.append(result.iterations)
         if result.converged:
             self.residuals.append(result.residual)
         return result
@@ -64,6 +74,10 @@ def _run(packing: Packing, law: ContactLaw, target: float, steps: int):
     ok = np.array(timer.converged, dtype=bool)
     per_step = float(np.mean(np.array(timer.times)[ok])) if ok.any() else np.nan
     worst = max(timer.residuals, default=np.nan)
+    ds.attrs["wall_time_s"] = wall
+    its = np.array(timer.iterations)[ok]
+    ds.attrs["newton_iterations_max"] = int(its.max()) if its.size else -1
+    ds.attrs["newton_iterations_median"] = float(np.median(its)) if its.size else np.nan
     return wall, per_step, int(ok.sum()), int((~ok).sum()), worst, ds
 
 
@@ -149,6 +163,53 @@ def _figure(curves: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def _lammps_comparison(packing: Packing, ds: xr.Dataset, out: Path) -> list[str]:
+    """Compact the same packing with LAMMPS (if importable) and print the comparison.
+
+    Returns the missed targets: punch pressure within :data:`LAMMPS_TOLERANCE` of LAMMPS
+    where LAMMPS is quasi-static.
+    """
+    try:
+        import lammps  # noqa: F401
+    except ImportError:
+        print("  LAMMPS peer run skipped: the lammps package is not importable")
+        return []
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import lammps_peer
+
+    s = packing.spheres
+    curve, info = lammps_peer.run_lammps(
+        s.position,
+        s.radius,
+        float(s.E[0]),
+        float(s.nu[0]),
+        packing.die_radius,
+        packing.height,
+        float(np.nanmax(ds.relative_density.values)),
+    )
+    curve.to_csv(out / f"packing_{len(s)}_lammps.csv", index=False)
+    result = lammps_peer.compare(ds, curve, lammps_peer.quasi_static_mask(curve))
+    print(f"  LAMMPS peer run: {info['wall_time_s']:.1f} s, {info['time_steps']} time steps")
+    for r, pc, pl, d in zip(
+        result["relative_density"],
+        result["compax_MPa"],
+        result["lammps_MPa"],
+        result["relative_difference"],
+        strict=True,
+    ):
+        print(f"    rho {r:.3f}: compax {pc:.4g} MPa, LAMMPS {pl:.4g} MPa, {d:+.2%}")
+    print(
+        f"    max |relative difference| where LAMMPS is quasi-static: "
+        f"{result['max_relative_difference']:.2%} over {result['relative_density'].size} "
+        f"densities (target {LAMMPS_TOLERANCE:.0%}); wall time compax / LAMMPS: "
+        f"{result['compax_wall_time_s']:.1f} s / {result['lammps_wall_time_to_density_s']:.1f} s"
+        f" = {result['wall_time_ratio']:.3g}"
+    )
+    if not result["max_relative_difference"] <= LAMMPS_TOLERANCE:
+        return [f"N={len(s)} Hertz vs LAMMPS"]
+    return []
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sizes", nargs="*", type=int, default=[1000, 10000])
@@ -187,6 +248,13 @@ def main(argv: list[str] | None = None) -> int:
                 f"{per_step:.2f} s per sub-step, max residual {worst:.2g}",
                 flush=True,
             )
+            print(
+                f"    Newton iterations per converged sub-step: median "
+                f"{ds.attrs['newton_iterations_median']:.0f}, max "
+                f"{ds.attrs['newton_iterations_max']} (target <= {NEWTON_TARGET})"
+            )
+            if label == "Hertz" and ds.attrs["newton_iterations_max"] > NEWTON_TARGET:
+                missed.append(f"N={n} Hertz Newton iterations")
             print("    density " + " ".join(f"{v:.3f}" for v in density))
             print("    punch   " + " ".join(f"{v:.3g}" for v in ds.punch_pressure_MPa.values))
             print("    wall    " + " ".join(f"{v:.3g}" for v in ds.wall_pressure_MPa.values))
@@ -195,6 +263,8 @@ def main(argv: list[str] | None = None) -> int:
                 missed.append(f"N={n} {label}")
             if label == "Hertz":
                 cost[n] = per_step
+                if n == LAMMPS_N:
+                    missed += _lammps_comparison(packing, ds, out)
     for n in args.step_only:
         cost[n] = _step_cost(n)[1]
     if curves:

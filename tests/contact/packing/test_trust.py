@@ -1,0 +1,107 @@
+"""Trust-region Newton of the Hertz step: energy, consistent Hessian, Steihaug-Toint CG."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from contact.packing import ContactLaw, Spheres, random_packing
+from contact.packing import _solver as S
+from contact.packing._die import die_walls
+from contact.packing._linear import LinearSolver
+from contact.packing._trust import steihaug_cg
+
+
+def _system(seed=0, n=12):
+    rng = np.random.default_rng(seed)
+    x = rng.uniform([-0.4, -0.4, 0.1], [0.4, 0.4, 0.9], (n, 3))
+    R = rng.uniform(0.2, 0.3, n)
+    system = S._System(Spheres(x.copy(), R, 1.5, 0.3), die_walls(0.6, 1.0), ContactLaw(), 0.3)
+    return system, x
+
+
+def test_force_is_minus_the_gradient_of_the_hertz_energy():
+    system, x = _system()
+    c = system.contacts(x.copy())
+    out = system.evaluate(x.copy(), None, c, False)
+    assert out["P"].max() > 0.0
+
+    def energy(z):
+        xx = z.reshape(-1, 3)
+        cc = system.contacts(xx)
+        return S._merit(system.evaluate(xx, None, cc, False), cc, True)
+
+    h = 1e-6
+    z0 = x.ravel()
+    grad = np.array([(energy(z0 + h * e) - energy(z0 - h * e)) / (2 * h) for e in np.eye(z0.size)])
+    np.testing.assert_allclose(-out["r"], grad, atol=1e-6 * np.abs(grad).max())
+
+
+def test_consistent_hessian_is_symmetric_and_indefinite_the_preconditioner_psd():
+    system, x = _system(seed=2)
+    c = system.contacts(x.copy())
+    H = -system.evaluate(x.copy(), None, c, True)["J"].toarray()
+    M = -system.evaluate(x.copy(), None, c, True, "psd")["J"].toarray()
+    np.testing.assert_allclose(H, H.T, atol=1e-12 * np.abs(H).max())
+    eig_H = np.linalg.eigvalsh(0.5 * (H + H.T))
+    eig_M = np.linalg.eigvalsh(0.5 * (M + M.T))
+    # compressed pairs: the geometric term makes the consistent Hessian indefinite
+    assert eig_H.min() < -1e-8 * eig_H.max()
+    assert eig_M.min() > -1e-10 * eig_M.max()
+
+
+def test_steihaug_cg_newton_step_inside_and_negative_curvature_to_the_boundary():
+    rng = np.random.default_rng(0)
+    Q = np.linalg.qr(rng.normal(size=(8, 8)))[0]
+    g = rng.normal(size=8)
+    identity = np.array  # M = I
+
+    spd = sp.csr_matrix(Q @ np.diag(np.linspace(1.0, 5.0, 8)) @ Q.T)
+    p, norm, boundary, _ = steihaug_cg(spd, g, identity, 1e6, rtol=1e-12, maxiter=50)
+    np.testing.assert_allclose(p, np.linalg.solve(spd.toarray(), -g), rtol=1e-8)
+    assert not boundary
+    assert norm == pytest.approx(np.linalg.norm(p))
+
+    indefinite = sp.csr_matrix(Q @ np.diag(np.linspace(-2.0, 5.0, 8)) @ Q.T)
+    p, norm, boundary, _ = steihaug_cg(indefinite, g, identity, 0.5, rtol=1e-12, maxiter=50)
+    assert boundary
+    assert np.linalg.norm(p) == pytest.approx(0.5)
+    assert g @ p + 0.5 * p @ (indefinite @ p) < 0.0
+
+
+def test_newton_converges_in_a_few_iterations_near_equilibrium():
+    packing = random_packing(40, seed=0)
+    height = 0.96 * packing.height
+    walls = die_walls(packing.die_radius, height)
+    x = packing.spheres.position.copy()
+    x[:, 2] *= 0.96
+    s = packing.spheres
+    law = ContactLaw("hertz")
+    ref = S.solve_step(Spheres(x, s.radius, s.E, s.nu), walls, law, tol=1e-12)
+    assert ref.converged
+    # perturb the equilibrium and let the trust-region Newton method alone bring it back
+    rng = np.random.default_rng(1)
+    start = ref.position + 1e-3 * float(s.radius.min()) * rng.normal(size=ref.position.shape)
+    system = S._System(Spheres(start, s.radius, s.E, s.nu), walls, law, 0.5 * s.radius.min())
+    residuals = []
+    for max_iter in range(0, 11):
+        *_, res, iterations, _ = S._minimise_energy(
+            system,
+            start.copy(),
+            system.contacts(start.copy()),
+            LinearSolver(),
+            tol=1e-8,
+            max_iter=max_iter,
+            longest_move=0.25 * s.radius.min(),
+            R_min=float(s.radius.min()),
+            regularisation=1e-9,
+        )
+        residuals.append(res)
+        if res <= 1e-8:
+            break
+    assert residuals[0] > 1e-3
+    assert residuals[-1] <= 1e-8
+    assert len(residuals) <= 11
+    # the first Newton iterations gain more than an order of magnitude each
+    assert residuals[2] < 1e-2 * residuals[0]
