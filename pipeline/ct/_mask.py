@@ -91,7 +91,8 @@ def slice_mask(
         return body
     inner = ndimage.binary_erosion(body)
     outer = ndimage.binary_dilation(body)
-    return _refine_band(np.ascontiguousarray(plane), inner, outer, b, np.float32(threshold))
+    counts, starts, stops = band_runs(np.ascontiguousarray(plane), 1.0, inner, outer, b, threshold)
+    return _runs_to_mask(counts, starts, stops, nx)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -109,36 +110,16 @@ def _block_mean(plane, b):
     return out
 
 
-@numba.njit(cache=True, parallel=True)
-def _refine_band(plane, inner, outer, b, threshold):
-    """Full-resolution mask: coarse interior, plus 3 × 3-mean material in the band."""
-    ny, nx = plane.shape
-    cy, cx = inner.shape
-    out = np.zeros((ny, nx), dtype=np.bool_)
-    for y in numba.prange(ny):
-        i = min(y // b, cy - 1)
-        for x in range(nx):
-            j = min(x // b, cx - 1)
-            if y // b >= cy or x // b >= cx:
-                continue
-            if inner[i, j]:
-                out[y, x] = True
-            elif outer[i, j]:
-                total = 0.0
-                count = 0
-                for dy in range(-1, 2):
-                    for dx in range(-1, 2):
-                        yy, xx = y + dy, x + dx
-                        if 0 <= yy < ny and 0 <= xx < nx:
-                            total += plane[yy, xx]
-                            count += 1
-                out[y, x] = total > threshold * count
+@numba.njit(cache=True)
+def _runs_to_mask(counts, starts, stops, nx):
+    """Boolean slice mask from its row runs."""
+    out = np.zeros((counts.size, nx), dtype=np.bool_)
+    i = 0
+    for y in range(counts.size):
+        for _ in range(counts[y]):
+            out[y, starts[i] : stops[i]] = True
+            i += 1
     return out
-
-
-def touches_border(mask: np.ndarray) -> bool:
-    """Whether a slice mask reaches the edge of the field of view."""
-    return bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
 
 
 # ------------------------------------------------------------------ streamed survey
@@ -358,10 +339,5 @@ class MaskRuns:
 
     def slice(self, z: int) -> np.ndarray:
         """Boolean mask of slice ``z``."""
-        ny, nx = self.shape[1:]
-        out = np.zeros((ny, nx), dtype=bool)
         off, starts, stops = self.rows(z, z + 1)
-        for y in range(ny):
-            for i in range(off[y], off[y + 1]):
-                out[y, starts[i] : stops[i]] = True
-        return out
+        return _runs_to_mask(np.diff(off), starts, stops, self.shape[2])

@@ -103,17 +103,6 @@ def _ring_sums(plane, rho, n):
     return sums
 
 
-@numba.njit(cache=True, parallel=True)
-def correct_slice(plane, rho, ring, cup, use_cup):
-    """In place: ``plane − ring(ρ) (+ cupping offset)`` for one slice (fused, parallel)."""
-    for y in numba.prange(plane.shape[0]):
-        for x in range(plane.shape[1]):
-            value = plane[y, x] - ring[rho[y, x]]
-            if use_cup:
-                value += cup[y, x]
-            plane[y, x] = value
-
-
 def ring_signal(
     sums: np.ndarray, n_slices: int, rho: np.ndarray, settings: PreprocessSettings
 ) -> np.ndarray:

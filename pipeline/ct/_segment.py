@@ -52,7 +52,6 @@ from pipeline.ct._stream import (
 from pipeline.ct._tessellation import PHASES, SpecimenAxis, TessellationAccumulator, fit_axis
 from pipeline.ct._thresholds import FractionThresholds, GrayHistogram, fraction_thresholds
 
-_N_PRIMARY, _N_SCORE = N_PRIMARY, N_SCORE
 _BORDER_TOLERANCE = 0.02
 METHODS = ("unsmoothed-al", "smoothed")
 
@@ -312,7 +311,7 @@ def scan_histogram(
         from pipeline.ct._distributed import histogram_on_cluster
 
         return histogram_on_cluster(client, engine, chunks)
-    hist = np.zeros((_N_PRIMARY, _N_SCORE), dtype=np.int64)
+    hist = np.zeros((N_PRIMARY, N_SCORE), dtype=np.int64)
     for z0, z1 in _progress(chunks, "histogram", progress):
         hist += engine.histogram(z0, z1)
     return hist

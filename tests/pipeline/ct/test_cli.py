@@ -22,7 +22,7 @@ def _run(argv):
     return args.func(args)
 
 
-def _segment(tmp_path, scan, name, extra=()):
+def _segment(tmp_path, scan, name, extra=(), labels="labels.tif"):
     out = tmp_path / name
     _run(
         [
@@ -34,7 +34,7 @@ def _segment(tmp_path, scan, name, extra=()):
             1,
             *extra,
             "--labels",
-            out / "labels.tif",
+            out / labels,
             "--thresholds",
             out / "thresholds.csv",
             "--summary",
@@ -214,32 +214,13 @@ def test_cupping_from_reference_summary_and_zarr_labels(tmp_path, small_scan):
 
     reference = tmp_path / "ref.json"
     reference.write_text(json.dumps({"survey": {"cupping_coefficient": 3.25}}))
-    out = tmp_path / "z"
-    _run(
-        [
-            "ct-segment",
-            small_scan["slices"],
-            "--drop-top",
-            0,
-            "--drop-bottom",
-            0,
-            "--targets-json",
-            small_scan["truth"],
-            "--cupping-from",
-            reference,
-            "--labels",
-            out / "labels.zarr",
-            "--thresholds",
-            out / "thresholds.csv",
-            "--summary",
-            out / "summary.json",
-            "--histogram-png",
-            out / "histogram.png",
-            "--axial-png",
-            out / "axial.png",
-            "--transverse-png",
-            out / "transverse.png",
-        ]
+    truth = ["--targets-json", small_scan["truth"]]
+    out = _segment(
+        tmp_path,
+        small_scan["slices"],
+        "z",
+        [*truth, "--cupping-from", reference],
+        labels="labels.zarr",
     )
     summary = json.loads((out / "summary.json").read_text())
     assert summary["survey"]["cupping_coefficient"] == 3.25
@@ -250,29 +231,4 @@ def test_cupping_from_reference_summary_and_zarr_labels(tmp_path, small_scan):
     bad = tmp_path / "bad.json"
     bad.write_text("{}")
     with pytest.raises(InputError, match="cupping_coefficient"):
-        _run(
-            [
-                "ct-segment",
-                small_scan["slices"],
-                "--drop-top",
-                0,
-                "--drop-bottom",
-                0,
-                "--targets-json",
-                small_scan["truth"],
-                "--cupping-from",
-                bad,
-                "--labels",
-                out / "l2.zarr",
-                "--thresholds",
-                out / "t.csv",
-                "--summary",
-                out / "s.json",
-                "--histogram-png",
-                out / "h.png",
-                "--axial-png",
-                out / "a.png",
-                "--transverse-png",
-                out / "t.png",
-            ]
-        )
+        _segment(tmp_path, small_scan["slices"], "z2", [*truth, "--cupping-from", bad])
