@@ -61,7 +61,7 @@ from ._trust import steihaug_cg
 __all__ = ["StepResult", "relative_residual", "solve_step"]
 
 _REGULARISATION = 1e-9
-_TOUCH = 1e-12
+_TOUCH = 1e-8
 """Overlap, relative to the smallest radius, below which a contact carries no load."""
 
 
@@ -431,8 +431,9 @@ def solve_step(
     # Hertz is the gradient of the elastic energy; its decrease is the merit of the line search
     # (Armijo on -r.step), otherwise the norm of the residual.
     energy = (not law.nonlocal_) and law.terms == 1
-    if energy:
+    if energy and not _unloaded(contacts, R_min):
         x, contacts = _fire_predictor(system, x, contacts, tol)
+    if energy:
         x, contacts, out, res, iterations, unloaded = _minimise_energy(
             system,
             x,
@@ -584,8 +585,9 @@ def _fire_predictor(system: _System, x: NDArray, contacts: Contacts, tol: float)
     that), so its minimiser is the Hertz equilibrium.  FIRE (compiled) finds it through the
     rearrangements of a load step far more cheaply than Newton iterations, whose trust region
     must follow every change of the contact network; it stops at :data:`FIRE_TOL` of the mean
-    contact force or after :data:`FIRE_STEPS`, and the trust-region Newton method converges
-    from there.  Other walls,
+    contact force, once no contact is closed by more than :data:`_TOUCH` of the smallest
+    radius (the walls leave the packing unloaded) or after :data:`FIRE_STEPS`, and the
+    trust-region Newton method converges from there.  Other walls,
     mixtures or a start already within :data:`FIRE_TOL` are returned unchanged.
     """
     s = system.spheres
@@ -597,7 +599,13 @@ def _fire_predictor(system: _System, x: NDArray, contacts: Contacts, tol: float)
         return x, contacts
     R_min = float(s.radius.min())
     y, _ = relax(
-        x, s.radius, *geometry, f_tol=1e-14 * R_min, rel_tol=FIRE_TOL, max_steps=FIRE_STEPS
+        x,
+        s.radius,
+        *geometry,
+        f_tol=1e-14 * R_min,
+        rel_tol=FIRE_TOL,
+        max_steps=FIRE_STEPS,
+        zero=_TOUCH * R_min,
     )
     return y, system.contacts(y)
 
