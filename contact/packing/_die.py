@@ -2,8 +2,8 @@ r"""Random polydisperse packings in a cylindrical die and their die compaction (
 
 The initial packing is deterministic by seed: radii are drawn from a uniform distribution of
 diameters, centres uniformly in the die, and the top punch is then lowered with soft-sphere
-relaxation until the packing just jams (:mod:`._jamming`): its contact network carries the
-first load step while its overlaps stay tiny, as the nonlocal law needs.
+relaxation to just above the height at which it jams (:mod:`._jamming`): a dense packing
+without load, whose contact network forms in the first load step.
 
 Die compaction moves the top punch down from the packing height :math:`H_0` in load steps to
 the target relative density, then back.  Relative density is the particle volume over the die
@@ -16,7 +16,7 @@ import numpy as np
 import xarray as xr
 
 from ._contacts import CYLINDER, PAIR, effective_radius, impinged_pairs
-from ._jamming import jam, relax
+from ._jamming import _REL_TOL, jam, relax
 from ._march import march
 from ._model import ContactLaw, CylindricalDie, Plane, Spheres
 
@@ -61,7 +61,7 @@ def random_packing(
     diameter_range_mm: tuple[float, float] = (0.106, 0.355),
     density: float = 0.5,
     jammed: bool = True,
-    overlap: float = 1e-2,
+    overlap: float = 1e-4,
     aspect_ratio: float = 1.0,
     E: float = 1.0e3,
     nu: float = 0.3,
@@ -79,10 +79,10 @@ def random_packing(
         Relative density at which the centres are placed; it sets the die radius.
     jammed : bool
         Lower the top punch until the packing just jams (:func:`._jamming.jam`); the packing
-        then sits at its jamming density with overlaps of at most ``overlap`` times the
-        smallest radius.  Otherwise the overlaps are removed at ``density``.
+        then sits just below its jamming density (the densest punch height, to 0.2 %, at
+        which it carries no load).  Otherwise the overlaps are removed at ``density``.
     overlap : float
-        Largest overlap relative to the smallest radius.
+        Largest overlap of the result relative to the smallest radius.
     aspect_ratio : float
         Height over die diameter at ``density``.
     E, nu : float
@@ -113,7 +113,15 @@ def random_packing(
     if jammed:
         x, height = jam(x, R, die_radius, height, overlap=overlap)
     else:
-        x, worst = relax(x, R, die_radius, height, f_tol=1e-4 * overlap**1.5 * R.min())
+        x, worst = relax(
+            x,
+            R,
+            die_radius,
+            height,
+            f_tol=1e-4 * overlap**1.5 * R.min(),
+            rel_tol=_REL_TOL,
+            zero=0.1 * overlap * R.min(),
+        )
         if worst > overlap * R.min():
             raise ValueError(
                 f"density: {density} is above the jamming density of this packing "

@@ -1,9 +1,9 @@
 r"""Jammed random packings in a cylindrical die by soft-sphere compression (Ch. 1.2).
 
-A particle-mechanics compaction needs a start whose contact network already carries load but
-whose overlaps are tiny: the nonlocal law has no equilibrium once the contacts are deep
-(the stiffening artifact of Ch. 2.5), and any overlap at the start is an uncontrolled preload.
-The protocol is the soft-sphere jamming of O'Hern et al. (2003), in the die:
+A particle-mechanics compaction starts from a random packing at the onset of rigidity: dense,
+but without load, since any overlap at the start is an uncontrolled preload (and the nonlocal
+law has no equilibrium once the contacts are deep, the stiffening artifact of Ch. 2.5).  The
+protocol is the soft-sphere jamming of O'Hern et al. (2003), in the die:
 
 1. place the centres uniformly in the die at a loose density and remove the overlaps by
    minimising the Hertz-like overlap energy :math:`U = \sum \tfrac25 f(\xi)\,\xi`,
@@ -12,12 +12,11 @@ The protocol is the soft-sphere jamming of O'Hern et al. (2003), in the die:
    Hertz contact of a sphere with a rigid wall);
 2. lower (or raise) the top punch, mapping the centres affinely in *z*, and minimise *U* again,
    until the height :math:`H_J` at which the minimum of *U* turns positive is bracketed;
-3. bisect the height until the largest overlap of the minimised state lies below
-   ``overlap`` :math:`\times R_\mathrm{min}` while the state is still jammed.
+3. bisect the height to a relative tolerance and return the free state (zero minimum of
+   *U*) at the densest free height: the packing just below its jamming density.
 
-With the Hertz exponent and radius weighting the jammed state is, for particles of one
-material, a Hertz equilibrium up to a global force scale, so the first Newton solve of the
-packing only polishes it.  Minimisation is FIRE (Bitzek et al. 2006), compiled with numba,
+For particles of one material *U* is the Hertz energy up to a constant factor, so the same
+minimiser is the FIRE predictor of the Hertz load steps (:mod:`._solver`).  Minimisation is FIRE (Bitzek et al. 2006), compiled with numba,
 over a Verlet list of candidate pairs (pairs closer than a skin) rebuilt whenever a particle
 has moved half the skin.
 """
@@ -448,11 +447,12 @@ def jam(
     die_radius: float,
     height: float,
     *,
-    overlap: float = 1e-2,
+    overlap: float = 1e-4,
+    height_tol: float = 2e-3,
     max_bisections: int = 40,
     max_steps: int = 20_000,
 ) -> tuple[NDArray, float]:
-    r"""Lower or raise the top punch from ``height`` until the packing just jams.
+    r"""Lower or raise the top punch from ``height`` to just above the jamming height.
 
     Parameters
     ----------
@@ -463,36 +463,40 @@ def jam(
     die_radius, height : float
         mm.
     overlap : float
-        Largest overlap of the result relative to the smallest radius.
+        A minimised state is free when its largest overlap is at most this, relative to the
+        smallest radius; the result's overlaps are at most this.
+    height_tol : float
+        Bisection ends once the free and the jammed heights differ by at most this fraction.
     max_bisections : int
         Bisections of the punch height.
     max_steps : int
         FIRE steps per trial height.  Near the jamming height FIRE slows down critically
         (the relaxation time diverges); a state still relaxing after ``max_steps`` is
-        classified by its current largest overlap, which bounds the cost of generating a
-        packing by about (bracketing + bisection steps) x ``max_steps`` FIRE steps.
+        classified by its current largest overlap, so that the cost is bounded by about
+        (bracketing + bisection steps) x ``max_steps`` FIRE steps.
 
     Returns
     -------
     x : (N, 3) ndarray
-        Centres of the jammed packing, mm.
+        Centres of the free state at the densest free height, mm.
     height : float
-        Punch distance, mm.
+        That punch distance, mm.
 
     Notes
     -----
-    Each state is minimised until either its largest overlap falls below
-    :math:`10^{-3}\,` ``overlap`` :math:`R_\mathrm{min}` (unjammed: the minimum of *U* is zero)
-    or its largest force component is below :data:`_REL_TOL` times the mean contact force (a
-    jammed minimum); a relative criterion, because the contact forces of a just-jammed packing
-    are themselves tiny.  A state is jammed when its largest overlap exceeds
-    :math:`10^{-2}\,` ``overlap`` :math:`R_\mathrm{min}`.  The result is jammed with largest
-    overlap at most ``overlap`` :math:`\times R_\mathrm{min}`; if ``max_bisections`` cannot
-    reach it, the jammed state with the smallest overlap found is returned.
+    Each state is minimised until either its largest overlap falls below a tenth of
+    ``overlap`` :math:`R_\mathrm{min}` (free: the minimum of *U* is zero) or its largest force
+    component is below :data:`_REL_TOL` times the mean contact force (a jammed minimum; a
+    relative criterion, because the contact forces of a just-jammed packing are themselves
+    tiny).  The result is the *free* end of the final bracket, not the jammed one: a state
+    classed jammed only because FIRE was still relaxing after ``max_steps`` carries no load
+    once fully relaxed (at N = 10,000 the jammed end of the old bracket took the first
+    equilibrium solve 54 s of FIRE to unload), whereas the free end is a zero-force state
+    by construction, so a compaction starts from it without an uncontrolled preload.
     """
     R_min = float(R.min())
-    zero = 1e-2 * overlap * R_min
-    # backstop only: the relative and the unjammed criteria end the minimisations
+    zero = overlap * R_min
+    # backstop only: the relative and the free criteria end the minimisations
     f_tol = 1e-3 * (0.1 * zero / R_min) ** 1.5 * R_min
 
     def state(x_start, h_start, h):
@@ -512,9 +516,9 @@ def jam(
     x_cur, worst = relax(x, R, die_radius, height, f_tol=f_tol, rel_tol=_REL_TOL, zero=0.1 * zero)
     h_cur = height
     factor = 0.98
-    # bracket the jamming height: (free state, jammed state)
+    # bracket the jamming height: (free state, jammed height)
     if worst > zero:
-        jammed = (x_cur, h_cur, worst)
+        h_jammed = h_cur
         while True:
             h_new = h_cur / factor
             x_cur, worst = state(x_cur, h_cur, h_new)
@@ -522,7 +526,7 @@ def jam(
             if worst <= zero:
                 free = (x_cur, h_cur)
                 break
-            jammed = (x_cur, h_cur, worst)
+            h_jammed = h_cur
     else:
         free = (x_cur, h_cur)
         while True:
@@ -530,17 +534,17 @@ def jam(
             x_cur, worst = state(x_cur, h_cur, h_new)
             h_cur = h_new
             if worst > zero:
-                jammed = (x_cur, h_cur, worst)
+                h_jammed = h_cur
                 break
             free = (x_cur, h_cur)
     # bisect from the free side so that the search compresses, as a punch would
     for _ in range(max_bisections):
-        if jammed[2] <= overlap * R_min:
+        if free[1] - h_jammed <= height_tol * h_jammed:
             break
-        h_mid = 0.5 * (free[1] + jammed[1])
+        h_mid = 0.5 * (free[1] + h_jammed)
         x_mid, worst = state(free[0], free[1], h_mid)
         if worst > zero:
-            jammed = (x_mid, h_mid, worst)
+            h_jammed = h_mid
         else:
             free = (x_mid, h_mid)
-    return jammed[0], jammed[1]
+    return free

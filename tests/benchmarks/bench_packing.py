@@ -1,16 +1,19 @@
 """Benchmark of the packing solver (issue 6): die compaction of random polydisperse packings.
 
-Run ``python tests/benchmarks/bench_packing.py [--out DIR] [--step-only N ...] [N ...]``
-(default sizes 1000 10000, step-only size 100000, output ``results/bench/packing/``).  For
-every N it prints the time to jam the initial packing, the Hertz die compaction to relative
-density 0.85 (budget 5 min at N = 10,000 on 2 cores), the nonlocal compaction with four
-curvature terms and radius correction to 0.9 (budget 15 min at N = 10,000), the cost per
-converged load sub-step and the largest residual; for the step-only sizes the cost of a few
-load steps; over all sizes, the exponent of the growth of the cost per step (target <= 1.2).
-For every run it prints the median and largest number of Newton iterations per converged
-sub-step (target <= 10 for Hertz).  At N = 1000, when the ``lammps`` package is importable, the
-same packing is compacted by ``lammps_peer.run_lammps`` and ``lammps_peer.compare`` is printed:
-punch pressure at the compax steps where LAMMPS is quasi-static (target within 5 %) and the
+Run ``python tests/benchmarks/bench_packing.py [--out DIR] [--step-only N ...]
+[--lammps-n N] [N ...]`` (default sizes 1000 10000, step-only size 100000, LAMMPS at 10000,
+output ``results/bench/packing/``).  For every N it prints the time to jam the initial
+packing, the Hertz die compaction to relative density 0.85 in 10 load steps (budget 5 min at
+N = 10,000 on 2 cores), the nonlocal compaction with four curvature terms and radius
+correction to 0.9 (budget 15 min at N = 10,000), the mean cost of a load sub-step and the
+largest residual.  The cost per load step, compared across sizes, is the mean wall time of
+the first :data:`COST_STEPS` load steps of that Hertz programme (cut-backs included); the
+step-only sizes run just those steps.  Over all sizes it prints the exponent of the growth
+of that cost (target <= 1.2).  For every run it prints the median and largest number of
+Newton iterations per converged sub-step (target <= 10 for Hertz).  At the LAMMPS size, when
+the ``lammps`` package is importable, the same packing is compacted by
+``lammps_peer.run_lammps`` (2 MPI processes) and ``lammps_peer.compare`` is printed: punch
+pressure at the compax steps where LAMMPS is quasi-static (target within 5 %) and the
 wall-time ratio.  It writes the compaction curves (netCDF, PNG) and the initial packing of
 the largest full size (``packing_<N>.npz``: x, R in mm, E, nu, die_radius, height) for the
 LAMMPS peer script.
@@ -36,7 +39,9 @@ EXPONENT_TARGET = 1.2
 LOADING_STEPS = 10
 NEWTON_TARGET = 10
 LAMMPS_TOLERANCE = 0.05
-LAMMPS_N = 1000
+LAMMPS_N = 10000
+LAMMPS_PROCESSES = 2
+COST_STEPS = 3
 
 
 class _StepTimer:
@@ -48,11 +53,13 @@ class _StepTimer:
         self.converged: list[bool] = []
         self.residuals: list[float] = []
         self.iterations: list[int] = []
+        self.heights: list[float] = []
 
     def __call__(self, *args, **kwargs):
         start = time.perf_counter()
         result = self.solve(*args, **kwargs)
         self.times.append(time.perf_counter() - start)
+        self.heights.append(float(args[1][1].point[2]))  # die_walls: (bottom, top, die)
         self.converged.append(result.converged)
         self.iterations.append(result.iterations)
         if result.converged:
@@ -78,7 +85,22 @@ def _run(packing: Packing, law: ContactLaw, target: float, steps: int):
     its = np.array(timer.iterations)[ok]
     ds.attrs["newton_iterations_max"] = int(its.max()) if its.size else -1
     ds.attrs["newton_iterations_median"] = float(np.median(its)) if its.size else np.nan
+    ds.attrs["load_step_cost_s"] = _load_step_cost(timer, ds)
     return wall, per_step, int(ok.sum()), int((~ok).sum()), worst, ds
+
+
+def _load_step_cost(timer: _StepTimer, ds: xr.Dataset) -> float:
+    """Mean wall time of the first :data:`COST_STEPS` load steps (their sub-steps summed)."""
+    heights = np.array(timer.heights)
+    ok = np.array(timer.converged, dtype=bool)
+    top = ds.attrs["initial_height_mm"] - ds.punch_displacement_mm.values[COST_STEPS]
+    if ds.sizes["step"] <= COST_STEPS or not np.isfinite(top):
+        return np.nan
+    done = np.flatnonzero(ok & np.isclose(heights, top, rtol=1e-9, atol=0.0))
+    if done.size == 0:
+        return np.nan
+    # call 0 is the equilibrium of the initial state
+    return float(np.sum(np.array(timer.times)[1 : done[0] + 1]) / COST_STEPS)
 
 
 def hertz_curve(n: int, seed: int = 0) -> tuple[Packing, xr.Dataset]:
@@ -111,19 +133,26 @@ def save_packing(packing: Packing, path: Path) -> None:
     )
 
 
-def _step_cost(n: int, steps: int = 3) -> tuple[float, float, float]:
-    """Jamming time, mean cost and largest residual of a few Hertz load steps of 0.5 %."""
+def _step_cost(n: int) -> float:
+    """Cost per load step of the first :data:`COST_STEPS` steps of the Hertz programme."""
     start = time.perf_counter()
     packing = random_packing(n, seed=0)
     t_pack = time.perf_counter() - start
-    target = packing.relative_density / (1.0 - 0.005 * steps)
-    wall, per_step, good, bad, worst, _ = _run(packing, ContactLaw("hertz"), target, steps)
+    # the density after COST_STEPS of LOADING_STEPS equal punch displacements to 0.85
+    H0 = packing.height
+    H_end = H0 * packing.relative_density / 0.85
+    H = H0 - COST_STEPS / LOADING_STEPS * (H0 - H_end)
+    target = packing.relative_density * H0 / H
+    wall, per_step, good, bad, worst, ds = _run(packing, ContactLaw("hertz"), target, COST_STEPS)
+    cost = ds.attrs["load_step_cost_s"]
     print(
-        f"N={n}: jammed at {packing.relative_density:.3f} in {t_pack:.1f} s; {steps} load "
-        f"steps in {wall:.1f} s, {good} converged / {bad} failed sub-steps, "
-        f"{per_step:.2f} s per sub-step, max residual {worst:.2g}"
+        f"N={n}: jammed at {packing.relative_density:.3f} in {t_pack:.1f} s; first "
+        f"{COST_STEPS} of the {LOADING_STEPS} load steps to 0.85 in {wall:.1f} s, {good} "
+        f"converged / {bad} failed sub-steps, {cost:.3g} s per load step, max residual "
+        f"{worst:.2g}",
+        flush=True,
     )
-    return t_pack, per_step, worst
+    return cost
 
 
 def _figure(curves: dict, path: Path) -> None:
@@ -186,6 +215,7 @@ def _lammps_comparison(packing: Packing, ds: xr.Dataset, out: Path) -> list[str]
         packing.die_radius,
         packing.height,
         float(np.nanmax(ds.relative_density.values)),
+        nprocs=LAMMPS_PROCESSES,
     )
     curve.to_csv(out / f"packing_{len(s)}_lammps.csv", index=False)
     result = lammps_peer.compare(ds, curve, lammps_peer.quasi_static_mask(curve))
@@ -214,6 +244,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sizes", nargs="*", type=int, default=[1000, 10000])
     parser.add_argument("--step-only", nargs="*", type=int, default=[100000])
+    parser.add_argument("--lammps-n", type=int, default=LAMMPS_N, help="size of the LAMMPS run")
     parser.add_argument("--out", default="results/bench/packing")
     args = parser.parse_args(argv)
     out = Path(args.out)
@@ -262,11 +293,12 @@ def main(argv: list[str] | None = None) -> int:
             if n >= 10000 and (not ok or wall > budget):
                 missed.append(f"N={n} {label}")
             if label == "Hertz":
-                cost[n] = per_step
-                if n == LAMMPS_N:
+                cost[n] = ds.attrs["load_step_cost_s"]
+                print(f"    cost per load step (first {COST_STEPS}): {cost[n]:.3g} s")
+                if n == args.lammps_n:
                     missed += _lammps_comparison(packing, ds, out)
     for n in args.step_only:
-        cost[n] = _step_cost(n)[1]
+        cost[n] = _step_cost(n)
     if curves:
         combined = xr.concat(
             [ds.expand_dims(run=[f"N={n} {label}"]) for (n, label), ds in curves.items()],
@@ -282,9 +314,9 @@ def main(argv: list[str] | None = None) -> int:
         n = np.array(sorted(finite))
         c = np.array([finite[k] for k in n])
         slope = np.polyfit(np.log(n), np.log(c), 1)[0]
-        print(f"cost per Hertz sub-step grows as N^{slope:.2f} (target <= {EXPONENT_TARGET})")
+        print(f"cost per Hertz load step grows as N^{slope:.2f} (target <= {EXPONENT_TARGET})")
         for k in n:
-            print(f"  N={k}: {finite[k]:.3g} s per sub-step")
+            print(f"  N={k}: {finite[k]:.3g} s per load step")
         if slope > EXPONENT_TARGET:
             missed.append("cost exponent")
     else:

@@ -68,13 +68,18 @@ def test_force_balance_at_every_converged_step():
             spheres, die_walls(packing.die_radius, height), law, previous=previous
         )
         assert result.converged
+        previous, previous_height = result, height
         c, P = result.contacts, result.force
+        # the packing starts just below jamming: no load until the punch moves
+        assert result.unloaded == (s == 0.0)
+        if result.unloaded:
+            assert np.all(P == 0.0)
+            continue
         net = np.zeros((len(spheres), 3))
         np.add.at(net, c.i, -P[:, None] * c.n)
         pair = c.j >= 0
         np.add.at(net, c.j[pair], P[pair, None] * c.n[pair])
         assert np.abs(net).max() <= 1e-8 * P[P > 0].mean()
-        previous, previous_height = result, height
 
 
 def test_regularisation_does_not_change_the_converged_forces():

@@ -64,17 +64,19 @@ def test_packing_forces_match_finite_differences_of_the_energy():
     np.testing.assert_allclose(F, F_fd, atol=1e-6 * np.abs(F).max())
 
 
-def test_random_packing_is_just_jammed():
-    packing = random_packing(40, seed=0, overlap=1e-2)
+def test_random_packing_is_just_below_jamming():
+    packing = random_packing(40, seed=0)
     x, R = packing.spheres.position, packing.spheres.radius
-    worst = J._max_overlap(x, R, packing.die_radius, packing.height)
-    # jammed: overlaps remain at the minimum of U, but at most the requested size
-    assert 1e-4 * R.min() < worst <= 1e-2 * R.min()
-    # raising the punch by 1 % frees the packing: the overlaps relax away
+    # free: no load at the packing's height (overlaps at most the requested 1e-4 R_min)
+    assert J._max_overlap(x, R, packing.die_radius, packing.height) <= 1e-4 * R.min()
+    # lowering the punch by 0.5 % (beyond the 0.2 % bisection tolerance) jams it: overlaps
+    # remain at a force-balanced minimum of U
     y = x.copy()
-    y[:, 2] *= 1.01
-    _, free = J.relax(y, R, packing.die_radius, 1.01 * packing.height, f_tol=1e-9 * R.min())
-    assert free < 1e-4 * R.min()
+    y[:, 2] *= 0.995
+    _, worst = J.relax(
+        y, R, packing.die_radius, 0.995 * packing.height, f_tol=1e-12 * R.min(), rel_tol=1e-3
+    )
+    assert worst > 1e-4 * R.min()
 
 
 @pytest.fixture(scope="module")
@@ -128,10 +130,15 @@ def test_nonlocal_packing_compacts_stiffer_than_hertz(small_run, terms):
 
 def test_force_balance_of_the_converged_packing(small_run):
     packing, _ = small_run
-    walls = die_walls(packing.die_radius, packing.height)
-    result = S.solve_step(packing.spheres, walls, ContactLaw("hertz"))
+    # the packing is free at its own height; 3 % down it carries load
+    walls = die_walls(packing.die_radius, 0.97 * packing.height)
+    x = packing.spheres.position.copy()
+    x[:, 2] *= 0.97
+    spheres = Spheres(x, packing.spheres.radius, packing.spheres.E, packing.spheres.nu)
+    result = S.solve_step(spheres, walls, ContactLaw("hertz"))
+    assert not result.unloaded
     c, P = result.contacts, result.force
-    net = np.zeros((len(packing.spheres), 3))
+    net = np.zeros((len(spheres), 3))
     np.add.at(net, c.i, -P[:, None] * c.n)
     pair = c.j >= 0
     np.add.at(net, c.j[pair], P[pair, None] * c.n[pair])
