@@ -16,9 +16,16 @@ protocol is the soft-sphere jamming of O'Hern et al. (2003), in the die:
    *U*) at the densest free height: the packing just below its jamming density.
 
 For particles of one material *U* is the Hertz energy up to a constant factor, so the same
-minimiser is the FIRE predictor of the Hertz load steps (:mod:`._solver`).  Minimisation is FIRE (Bitzek et al. 2006), compiled with numba,
-over a Verlet list of candidate pairs (pairs closer than a skin) rebuilt whenever a particle
-has moved half the skin.
+minimiser is the predictor of the Hertz load steps (:mod:`._solver`).  Minimisation is FIRE
+(Bitzek et al. 2006) or L-BFGS (Nocedal & Wright 2006, Alg. 7.4, with a backtracking line
+search), compiled with numba, over a Verlet list of candidate pairs (pairs closer than a
+skin) rebuilt whenever a particle has moved half the skin.  L-BFGS needs about six times
+fewer force evaluations than FIRE for a load step (21,017 FIRE steps against 2,432
+evaluations at N = 1000; 113,865 against 19,063 at N = 10,000, 2.5 times faster there), but,
+without inertia, it stops in other, higher-energy minima (+10 % elastic energy at N =
+10,000).  FIRE stays the default: in the 10,000-sphere comparison with LAMMPS's damped
+dynamics its punch pressure stayed within 4.1 % at the rate-independent densities, that of
+L-BFGS within 5.3 % (the two compax curves differ by 1-2 %, about the scatter of a path).
 """
 
 from __future__ import annotations
@@ -367,6 +374,195 @@ def _fire(
     return max_steps, False
 
 
+@numba.njit(cache=True)
+def _dot(a, b):
+    """a·b over all components, in index order."""
+    total = 0.0
+    for m in range(a.shape[0]):
+        for c in range(3):
+            total += a[m, c] * b[m, c]
+    return total
+
+
+@numba.njit(cache=True)
+def _axpy(y, a, x):
+    """y <- y + a·x."""
+    for m in range(y.shape[0]):
+        for c in range(3):
+            y[m, c] += a * x[m, c]
+
+
+@numba.njit(cache=True)
+def _direction(g, S, Y, rho, head, count, d, alpha):
+    """L-BFGS two-loop recursion (Nocedal & Wright 2006, Alg. 7.4): ``d`` <- -H g."""
+    m = S.shape[0]
+    _steepest(d, g, -1.0)  # d <- g
+    for t in range(count):
+        k = (head - 1 - t) % m
+        alpha[k] = rho[k] * _dot(S[k], d)
+        _axpy(d, -alpha[k], Y[k])
+    newest = (head - 1) % m
+    gamma = _dot(S[newest], Y[newest]) / _dot(Y[newest], Y[newest])
+    for t in range(count - 1, -1, -1):
+        k = (head - 1 - t) % m
+        beta = rho[k] * gamma * _dot(Y[k], d)
+        _axpy(d, alpha[k] / gamma - beta / gamma, S[k])
+    # d holds H g / gamma: scale and flip
+    for q in range(d.shape[0]):
+        for c in range(3):
+            d[q, c] *= -gamma
+
+
+@numba.njit(cache=True)
+def _largest_move(d, origin):
+    """Largest particle displacement |d_k - origin_k|."""
+    worst = 0.0
+    for m in range(d.shape[0]):
+        s = 0.0
+        for c in range(3):
+            s += (d[m, c] - origin[m, c]) ** 2
+        worst = max(worst, s)
+    return np.sqrt(worst)
+
+
+@numba.njit(cache=True)
+def _trial(x, xc, step, d):
+    """x <- xc + step·d."""
+    for m in range(x.shape[0]):
+        for c in range(3):
+            x[m, c] = xc[m, c] + step * d[m, c]
+
+
+@numba.njit(cache=True)
+def _store_pair(S, Y, k, x, xc, F, gc):
+    """S[k] <- x - xc, Y[k] <- g - gc (g = -F); returns s·y."""
+    sy = 0.0
+    for m in range(x.shape[0]):
+        for c in range(3):
+            S[k, m, c] = x[m, c] - xc[m, c]
+            Y[k, m, c] = -F[m, c] - gc[m, c]
+            sy += S[k, m, c] * Y[k, m, c]
+    return sy
+
+
+@numba.njit(cache=True)
+def _keep(x, xc, F, gc):
+    """xc <- x, gc <- -F; returns max|F|."""
+    f_max = 0.0
+    for m in range(x.shape[0]):
+        for c in range(3):
+            xc[m, c] = x[m, c]
+            gc[m, c] = -F[m, c]
+            f_max = max(f_max, abs(F[m, c]))
+    return f_max
+
+
+@numba.njit(cache=True)
+def _steepest(d, gc, scale):
+    """d <- -scale·gc; returns gc·d."""
+    slope = 0.0
+    for m in range(d.shape[0]):
+        for c in range(3):
+            d[m, c] = -scale * gc[m, c]
+            slope += gc[m, c] * d[m, c]
+    return slope
+
+
+@numba.njit(cache=True)
+def _largest(F):
+    """max|F|."""
+    worst = 0.0
+    for m in range(F.shape[0]):
+        for c in range(3):
+            worst = max(worst, abs(F[m, c]))
+    return worst
+
+
+@numba.njit(cache=True, parallel=_NO_FUSION)
+def _lbfgs(
+    x, S, Y, rho, memory, R, die_radius, height, i, j, f_tol, max_move, max_steps, rel_tol, zero
+):
+    """L-BFGS minimisation of *U* in place, with a backtracking (Armijo) line search.
+
+    Each iteration takes the quasi-Newton direction of the last ``S.shape[0]`` steps
+    (``S``, ``Y``: position and gradient differences, ``rho`` = 1/s·y, ``memory`` =
+    (newest slot + 1, pairs stored); updated in place so that the minimisation continues
+    across rebuilds of the Verlet list), shortened so that no particle moves more than
+    0.1 R_min, and halves it until the energy decreases by 1e-4 of the predicted amount (or,
+    once that decrease is at round-off, until the largest force decreases).  A pair with
+    s·y <= 0 (negative curvature, a rearrangement) is not stored; a direction that is not
+    downhill or a line search that fails resets the memory (steepest descent).
+
+    Stops as :func:`_fire` does; returns (force evaluations, converged).
+    """
+    N = x.shape[0]
+    R_min = np.min(R)
+    F = np.zeros((N, 3))
+    local = np.empty((_PAIR_BLOCKS, N, 3))
+    M, n = i.shape[0], local.shape[0]
+    stats = np.zeros((2 * n, 4))
+    xc = x.copy()  # accepted iterate
+    gc = np.zeros((N, 3))  # its gradient
+    d = np.zeros((N, 3))
+    a_work = np.zeros(S.shape[0])
+    x0 = x.copy()
+    zeros = np.zeros((N, 3))
+    cap = 0.1 * R_min
+    head, count = int(memory[0]), int(memory[1])
+    U_c, fmax_c, slope, step_len, tries = 0.0, 0.0, 0.0, 1.0, 0
+    first = True
+    for evaluation in range(max_steps):
+        for b in numba.prange(n):
+            _pair_block(x, R, i, j, b * M // n, (b + 1) * M // n, local[b], stats[b])
+        for b in numba.prange(n):
+            _particle_block(
+                x, R, die_radius, height, b * N // n, (b + 1) * N // n, local, F, stats[n + b]
+            )
+        U, mean_f, worst = _summary(stats)
+        if not first:
+            f_max = _largest(F)
+            small = U - U_c <= 1e-12 * abs(U_c)
+            if U <= U_c + 1e-4 * step_len * slope or (small and f_max < fmax_c):
+                # accepted: store the curvature pair s = x - xc, y = g - gc (g = -F)
+                k = head % S.shape[0]
+                sy = _store_pair(S, Y, k, x, xc, F, gc)
+                if sy > 0.0:
+                    rho[k] = 1.0 / sy
+                    head = k + 1
+                    count = min(count + 1, S.shape[0])
+            else:
+                tries += 1
+                if tries <= 30:
+                    step_len *= 0.5
+                    _trial(x, xc, step_len, d)
+                    continue
+                # the line search failed: forget the curvature, restart downhill from xc
+                count = 0
+                _trial(x, xc, 0.0, d)
+                _steepest(F, gc, 1.0)
+                U = U_c
+        first = False
+        memory[0], memory[1] = head, count
+        f_max = _keep(x, xc, F, gc)
+        U_c, fmax_c = U, f_max
+        if f_max < f_tol or worst < zero or f_max < rel_tol * mean_f:
+            return evaluation, True
+        if _largest_move(x, x0) > max_move - cap:
+            return evaluation, False
+        if count > 0:
+            _direction(gc, S, Y, rho, head, count, d, a_work)
+            slope = _dot(gc, d)
+        if count == 0 or slope >= 0.0:
+            count = 0
+            slope = _steepest(d, gc, 0.1 * cap / f_max)
+        longest = _largest_move(d, zeros)
+        step_len = cap / longest if longest > cap else 1.0
+        tries = 0
+        _trial(x, xc, step_len, d)
+    _trial(x, xc, 0.0, d)
+    return max_steps, False
+
+
 def _max_overlap(x: NDArray, R: NDArray, die_radius: float, height: float) -> float:
     i, j = _candidates(x, R, 0.0)
     worst = np.max(R[i] + R[j] - np.linalg.norm(x[j] - x[i], axis=1), initial=0.0)
@@ -385,8 +581,10 @@ def relax(
     max_steps: int = 200_000,
     rel_tol: float = 0.0,
     zero: float = -1.0,
+    method: str = "fire",
+    memory: int = 5,
 ) -> tuple[NDArray, float]:
-    """Minimise the overlap energy *U* from ``x`` (FIRE over a Verlet list).
+    """Minimise the overlap energy *U* from ``x`` (FIRE or L-BFGS over a Verlet list).
 
     Parameters
     ----------
@@ -399,12 +597,16 @@ def relax(
     f_tol : float
         Stop once the largest force component is below this (normalised force of *U*, mm).
     max_steps : int
-        FIRE steps in all.
+        FIRE steps (L-BFGS force evaluations) in all.
     rel_tol : float
         Also stop once the largest force component is below ``rel_tol`` times the mean force
         of the closed contacts (a jammed minimum, to be polished by the Newton solver).
     zero : float
         Also stop once the largest overlap is below this, mm (an unjammed state).
+    method : {"fire", "lbfgs"}
+        FIRE (:func:`_fire`) or L-BFGS (:func:`_lbfgs`).
+    memory : int
+        Curvature pairs kept by L-BFGS.
 
     Returns
     -------
@@ -413,13 +615,39 @@ def relax(
     max_overlap : float
         Largest remaining overlap (pairs and walls), mm.
     """
+    if method not in ("fire", "lbfgs"):
+        raise ValueError(f"method: {method!r} is not 'fire' or 'lbfgs'")
     skin = float(R.min())
     x = np.array(x, dtype=float)
     v = np.zeros_like(x)
     state = np.array([0.02, 0.1, 0.0])
+    S, Y = np.zeros((memory, *x.shape)), np.zeros((memory, *x.shape))
+    rho, pairs = np.zeros(memory), np.zeros(2)
     done = 0
     while done < max_steps:
         i, j = _candidates(x, R, skin)
+        if method == "lbfgs":
+            steps, converged = _lbfgs(
+                x,
+                S,
+                Y,
+                rho,
+                pairs,
+                R,
+                float(die_radius),
+                float(height),
+                i,
+                j,
+                f_tol,
+                0.5 * skin,
+                max_steps - done,
+                rel_tol,
+                zero,
+            )
+            done += steps + 1
+            if converged:
+                break
+            continue
         steps, converged = _fire(
             x,
             v,

@@ -555,6 +555,9 @@ FIRE_TOL = 1e-6
 FIRE_STEPS = 200_000
 """FIRE steps at most (a cap of 20,000 left rearrangements to Newton and was far slower)."""
 
+PREDICTOR = "fire"
+"""Minimiser of the FIRE predictor (:func:`._jamming.relax` ``method``)."""
+
 PRECONDITIONER_SHIFT = 1e-4
 """Shift of the trust-region preconditioner relative to the mean contact stiffness: it bounds
 the physical size of steps along nearly floppy modes (particles held by tiny forces)."""
@@ -606,6 +609,7 @@ def _fire_predictor(system: _System, x: NDArray, contacts: Contacts, tol: float)
         rel_tol=FIRE_TOL,
         max_steps=FIRE_STEPS,
         zero=_TOUCH * R_min,
+        method=PREDICTOR,
     )
     return y, system.contacts(y)
 

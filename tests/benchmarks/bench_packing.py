@@ -42,6 +42,9 @@ LAMMPS_TOLERANCE = 0.05
 LAMMPS_N = 10000
 LAMMPS_PROCESSES = 2
 COST_STEPS = 3
+RATE_CHECK_DENSITY = 0.72
+"""The half-speed LAMMPS run (rate check) goes to this density: the rate sensitivity of the
+packing is a transient of jamming (at 10,000 spheres it fell below 1 % by 0.70)."""
 
 
 class _StepTimer:
@@ -218,8 +221,28 @@ def _lammps_comparison(packing: Packing, ds: xr.Dataset, out: Path) -> list[str]
         nprocs=LAMMPS_PROCESSES,
     )
     curve.to_csv(out / f"packing_{len(s)}_lammps.csv", index=False)
-    result = lammps_peer.compare(ds, curve, lammps_peer.quasi_static_mask(curve))
     print(f"  LAMMPS peer run: {info['wall_time_s']:.1f} s, {info['time_steps']} time steps")
+    slow, slow_info = lammps_peer.run_lammps(
+        s.position,
+        s.radius,
+        float(s.E[0]),
+        float(s.nu[0]),
+        packing.die_radius,
+        packing.height,
+        RATE_CHECK_DENSITY,
+        punch_speed=0.5 * info["punch_speed_m_s"],
+        nprocs=LAMMPS_PROCESSES,
+    )
+    slow.to_csv(out / f"packing_{len(s)}_lammps_half_speed.csv", index=False)
+    rho = np.array([r for r in lammps_peer.REPORT_DENSITIES if r <= RATE_CHECK_DENSITY])
+    change = lammps_peer.pressure_at(curve, rho) / lammps_peer.pressure_at(slow, rho) - 1.0
+    print(
+        f"  LAMMPS at half the punch speed to {RATE_CHECK_DENSITY}: {slow_info['wall_time_s']:.1f}"
+        " s; pressure change of the full-speed run "
+        + ", ".join(f"{c:+.2%} at {r:.2f}" for r, c in zip(rho, change, strict=True))
+    )
+    mask = lammps_peer.quasi_static_mask(curve) & lammps_peer.rate_independent(curve, slow)
+    result = lammps_peer.compare(ds, curve, mask)
     for r, pc, pl, d in zip(
         result["relative_density"],
         result["compax_MPa"],
@@ -229,7 +252,8 @@ def _lammps_comparison(packing: Packing, ds: xr.Dataset, out: Path) -> list[str]
     ):
         print(f"    rho {r:.3f}: compax {pc:.4g} MPa, LAMMPS {pl:.4g} MPa, {d:+.2%}")
     print(
-        f"    max |relative difference| where LAMMPS is quasi-static: "
+        f"    max |relative difference| where LAMMPS is quasi-static (balanced, calm and "
+        f"within 1 % of the half-speed run): "
         f"{result['max_relative_difference']:.2%} over {result['relative_density'].size} "
         f"densities (target {LAMMPS_TOLERANCE:.0%}); wall time compax / LAMMPS: "
         f"{result['compax_wall_time_s']:.1f} s / {result['lammps_wall_time_to_density_s']:.1f} s"

@@ -70,6 +70,7 @@ __all__ = [
     "main",
     "pressure_at",
     "quasi_static_mask",
+    "rate_independent",
     "run_lammps",
     "save_packing",
 ]
@@ -556,6 +557,46 @@ def quasi_static_mask(
         balanced = np.abs(p_top - p_bot) <= imbalance * p_top
         calm = ke <= energy_ratio * work
     return loaded & balanced & calm
+
+
+def rate_independent(
+    fast: pd.DataFrame, slow: pd.DataFrame, *, tolerance: float = 0.01
+) -> np.ndarray:
+    r"""Rows of ``fast`` whose punch pressure does not depend on the punch speed.
+
+    Balance and a small kinetic energy (:func:`quasi_static_mask`) are necessary, not
+    sufficient: near jamming the relaxation time of the packing diverges and a damped run
+    lags behind equilibrium with hardly any kinetic energy (at 10,000 spheres, halving the
+    speed lowered the pressure by 5.5 % at relative density 0.68 where KE/W was 3.5e-4).
+    For a pressure :math:`p(v) = p_0 + c\,v` the error of the fast run is twice the change
+    on halving the speed, so a row is rate-independent when ``slow`` (half the speed) changes
+    the pressure by at most ``tolerance``.
+
+    Parameters
+    ----------
+    fast, slow : pandas.DataFrame
+        :func:`run_lammps` curves at a speed and at half that speed; ``slow`` may stop at a
+        lower density.
+    tolerance : float
+        Largest relative change of the punch pressure.
+
+    Returns
+    -------
+    (rows of fast,) bool ndarray
+        Above the densities of ``slow`` every row takes the value of the last row checked
+        (the rate sensitivity falls as the packing stiffens: it is a transient of jamming).
+    """
+    rho = fast["relative_density"].to_numpy()
+    p_fast = fast["punch_pressure_MPa"].to_numpy()
+    p_slow = pressure_at(slow, rho)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ok = np.abs(p_fast - p_slow) <= tolerance * p_slow
+    checked = np.isfinite(p_slow) & (p_slow > 0)
+    ok &= checked
+    beyond = rho > np.nanmax(slow["relative_density"].to_numpy())
+    last = np.flatnonzero(checked)
+    ok[beyond] = bool(ok[last[-1]]) if last.size else False
+    return ok
 
 
 def pressure_at(curve, densities) -> np.ndarray:

@@ -144,3 +144,28 @@ def test_force_balance_of_the_converged_packing(small_run):
     np.add.at(net, c.j[pair], P[pair, None] * c.n[pair])
     assert result.converged
     assert np.abs(net).max() <= 1e-8 * P[P > 0].mean()
+
+
+@pytest.mark.parametrize("method", ["fire", "lbfgs"])
+def test_relax_reaches_a_force_balanced_minimum(method):
+    packing = random_packing(40, seed=0)
+    R = packing.spheres.radius
+    x = packing.spheres.position.copy()
+    x[:, 2] *= 0.97
+    h = 0.97 * packing.height
+    i, j = J._candidates(x, R, R.min())
+    F = np.zeros_like(x)
+    U_start = J._forces(x, R, packing.die_radius, h, i, j, F)
+    y, _ = J.relax(x, R, packing.die_radius, h, f_tol=1e-14 * R.min(), rel_tol=1e-7, method=method)
+    i, j = J._candidates(y, R, R.min())
+    local = np.empty((J._PAIR_BLOCKS, len(R), 3))
+    U, mean_force, _ = J._overlap_forces(y, R, packing.die_radius, h, i, j, F, local)
+    assert 0.0 < U < U_start
+    assert np.abs(F).max() <= 1e-7 * mean_force
+
+
+def test_relax_rejects_an_unknown_method():
+    packing = random_packing(20, seed=0)
+    s = packing.spheres
+    with pytest.raises(ValueError, match="method"):
+        J.relax(s.position, s.radius, packing.die_radius, packing.height, f_tol=1.0, method="cg")
