@@ -23,6 +23,7 @@ Exit status 1 if a target is missed; steps the solver could not reach are nan.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -47,10 +48,21 @@ RATE_CHECK_DENSITY = 0.72
 packing is a transient of jamming (at 10,000 spheres it fell below 1 % by 0.70)."""
 
 
-class _StepTimer:
-    """Counts and times the load sub-steps solved by :func:`contact.packing.march`."""
+STEP_COST_BUDGET_S = 1800.0
+"""Wall time after which a step-only run stops (its cost is then nan: not measured)."""
 
-    def __init__(self):
+
+class _StepTimer:
+    """Counts and times the load sub-steps solved by :func:`contact.packing.march`.
+
+    Once ``budget`` seconds have passed since the first sub-step, every further sub-step
+    fails without being solved, so that the programme stops (steps not reached are nan).
+    """
+
+    def __init__(self, budget: float = np.inf):
+        self.budget = budget
+        self.start: float | None = None
+        self.over_budget = False
         self.solve = march_module.solve_step
         self.times: list[float] = []
         self.converged: list[bool] = []
@@ -60,6 +72,10 @@ class _StepTimer:
 
     def __call__(self, *args, **kwargs):
         start = time.perf_counter()
+        self.start = start if self.start is None else self.start
+        if start - self.start > self.budget and kwargs.get("previous") is not None:
+            self.over_budget = True
+            return dataclasses.replace(kwargs["previous"], converged=False)
         result = self.solve(*args, **kwargs)
         self.times.append(time.perf_counter() - start)
         self.heights.append(float(args[1][1].point[2]))  # die_walls: (bottom, top, die)
@@ -70,8 +86,8 @@ class _StepTimer:
         return result
 
 
-def _run(packing: Packing, law: ContactLaw, target: float, steps: int):
-    timer = _StepTimer()
+def _run(packing: Packing, law: ContactLaw, target: float, steps: int, budget: float = np.inf):
+    timer = _StepTimer(budget)
     march_module.solve_step = timer
     try:
         start = time.perf_counter()
@@ -89,6 +105,7 @@ def _run(packing: Packing, law: ContactLaw, target: float, steps: int):
     ds.attrs["newton_iterations_max"] = int(its.max()) if its.size else -1
     ds.attrs["newton_iterations_median"] = float(np.median(its)) if its.size else np.nan
     ds.attrs["load_step_cost_s"] = _load_step_cost(timer, ds)
+    ds.attrs["stopped_at_budget"] = int(timer.over_budget)
     return wall, per_step, int(ok.sum()), int((~ok).sum()), worst, ds
 
 
@@ -146,7 +163,9 @@ def _step_cost(n: int) -> float:
     H_end = H0 * packing.relative_density / 0.85
     H = H0 - COST_STEPS / LOADING_STEPS * (H0 - H_end)
     target = packing.relative_density * H0 / H
-    wall, per_step, good, bad, worst, ds = _run(packing, ContactLaw("hertz"), target, COST_STEPS)
+    wall, per_step, good, bad, worst, ds = _run(
+        packing, ContactLaw("hertz"), target, COST_STEPS, STEP_COST_BUDGET_S
+    )
     cost = ds.attrs["load_step_cost_s"]
     print(
         f"N={n}: jammed at {packing.relative_density:.3f} in {t_pack:.1f} s; first "
@@ -293,14 +312,18 @@ def main(argv: list[str] | None = None) -> int:
         if n == max(args.sizes):
             save_packing(packing, out / f"packing_{n}.npz")
         for label, law, target, budget in laws:
-            wall, per_step, good, bad, worst, ds = _run(packing, law, target, LOADING_STEPS)
+            # a nonlocal run stops at its budget (at its limit point it may otherwise cut back
+            # for hours); Hertz runs to the end, so that its time is printed even if over
+            cap = np.inf if label == "Hertz" else budget
+            wall, per_step, good, bad, worst, ds = _run(packing, law, target, LOADING_STEPS, cap)
             density = ds.relative_density.values
             reached = float(np.nanmax(density)) if np.isfinite(density).any() else np.nan
             ok = reached >= target - 1e-9 and worst <= 1e-8
             print(
                 f"  {label:22s} to {target}: {wall:8.1f} s (budget {budget:.0f} s), reached "
                 f"{reached:.3f}, {good} converged / {bad} failed sub-steps, "
-                f"{per_step:.2f} s per sub-step, max residual {worst:.2g}",
+                f"{per_step:.2f} s per sub-step, max residual {worst:.2g}"
+                + (" (stopped at the budget)" if ds.attrs["stopped_at_budget"] else ""),
                 flush=True,
             )
             print(
