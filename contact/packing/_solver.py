@@ -368,7 +368,8 @@ def solve_step(
     tol : float
         Required relative residual (:func:`relative_residual`).
     max_iter : int
-        Newton iterations before the step is declared failed.
+        Newton iterations before the step is declared failed (the nonlocal iteration also
+        stops after :data:`STAGNATION` iterations without halving its best residual).
     previous : StepResult, optional
         Converged previous step; its forces start the nonlocal iteration, its candidate list
         and linear solver are reused.
@@ -451,7 +452,12 @@ def solve_step(
         iterations = 0
         unloaded = _unloaded(contacts, R_min)
     lam = regularisation
+    best, best_iteration = res, iterations
     while not energy and res > tol and iterations < max_iter and not unloaded:
+        if res < 0.5 * best:
+            best, best_iteration = res, iterations
+        elif iterations - best_iteration >= STAGNATION:
+            break  # no progress: a shorter load step (cut-back) is cheaper than more iterations
         iterations += 1
         merit = _merit(out, contacts, energy)
         norm = np.linalg.norm(out["r"])
@@ -548,6 +554,12 @@ def solve_step(
         linear_solver=solver,
     )
 
+
+STAGNATION = 20
+"""Newton iterations (nonlocal law, curvature terms) without halving the best residual after
+which a step gives up, so that the load step is cut back: at N = 1000 a nonlocal step of 3.4 %
+punch strain spent 200 iterations (266 s) stalled near a relative residual of 6e-4 before the
+cut-back, while the halved steps converged in 10-19 iterations."""
 
 FIRE_TOL = 1e-6
 """Relative force residual to which FIRE relaxes a Hertz step before the Newton iterations."""
