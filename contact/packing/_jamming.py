@@ -509,7 +509,7 @@ def _lbfgs(
     zeros = np.zeros((N, 3))
     cap = 0.1 * R_min
     head, count = int(memory[0]), int(memory[1])
-    U_c, fmax_c, slope, step_len, tries = 0.0, 0.0, 0.0, 1.0, 0
+    U_c, fmax_c, mean_c, worst_c, slope, step_len, tries = 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0
     first = True
     for evaluation in range(max_steps):
         for b in numba.prange(n):
@@ -540,11 +540,11 @@ def _lbfgs(
                 count = 0
                 _trial(x, xc, 0.0, d)
                 _steepest(F, gc, 1.0)
-                U = U_c
+                U, mean_f, worst = U_c, mean_c, worst_c
         first = False
         memory[0], memory[1] = head, count
         f_max = _keep(x, xc, F, gc)
-        U_c, fmax_c = U, f_max
+        U_c, fmax_c, mean_c, worst_c = U, f_max, mean_f, worst
         if f_max < f_tol or worst < zero or f_max < rel_tol * mean_f:
             return evaluation, True
         if _largest_move(x, x0) > max_move - cap:
