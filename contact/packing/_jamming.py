@@ -624,34 +624,14 @@ def relax(
     S, Y = np.zeros((memory, *x.shape)), np.zeros((memory, *x.shape))
     rho, pairs = np.zeros(memory), np.zeros(2)
     done = 0
+    # the state carried across rebuilds of the Verlet list, before the arguments both share
+    carried = (S, Y, rho, pairs) if method == "lbfgs" else (v, state)
+    minimise = _lbfgs if method == "lbfgs" else _fire
     while done < max_steps:
         i, j = _candidates(x, R, skin)
-        if method == "lbfgs":
-            steps, converged = _lbfgs(
-                x,
-                S,
-                Y,
-                rho,
-                pairs,
-                R,
-                float(die_radius),
-                float(height),
-                i,
-                j,
-                f_tol,
-                0.5 * skin,
-                max_steps - done,
-                rel_tol,
-                zero,
-            )
-            done += steps + 1
-            if converged:
-                break
-            continue
-        steps, converged = _fire(
+        steps, converged = minimise(
             x,
-            v,
-            state,
+            *carried,
             R,
             float(die_radius),
             float(height),

@@ -229,25 +229,21 @@ def _lammps_comparison(packing: Packing, ds: xr.Dataset, out: Path) -> list[str]
     import lammps_peer
 
     s = packing.spheres
-    curve, info = lammps_peer.run_lammps(
+    geometry = (
         s.position,
         s.radius,
         float(s.E[0]),
         float(s.nu[0]),
         packing.die_radius,
         packing.height,
-        float(np.nanmax(ds.relative_density.values)),
-        nprocs=LAMMPS_PROCESSES,
+    )
+    curve, info = lammps_peer.run_lammps(
+        *geometry, float(np.nanmax(ds.relative_density.values)), nprocs=LAMMPS_PROCESSES
     )
     curve.to_csv(out / f"packing_{len(s)}_lammps.csv", index=False)
     print(f"  LAMMPS peer run: {info['wall_time_s']:.1f} s, {info['time_steps']} time steps")
     slow, slow_info = lammps_peer.run_lammps(
-        s.position,
-        s.radius,
-        float(s.E[0]),
-        float(s.nu[0]),
-        packing.die_radius,
-        packing.height,
+        *geometry,
         RATE_CHECK_DENSITY,
         punch_speed=0.5 * info["punch_speed_m_s"],
         nprocs=LAMMPS_PROCESSES,
