@@ -69,18 +69,16 @@ def _fill_correction(out, rho, ring, use_ring, cy, cx, r2_scale, coef, use_cup):
 
 
 @numba.njit(cache=True, fastmath=True, inline="always")
-def _axpy_u(acc, src, w, a, b):
-    """acc[a:b] += w · src[a:b] for integer src (a 1D loop LLVM vectorises; the same loop
-    on 2D indices inside the parallel kernel stays scalar and is 3× slower)."""
-    for x in range(a, b):
+def _axpy(acc, src, w):
+    """acc += w · src over two equal 1D views (integer or float src).
+
+    Callers pass slices (``acc[a:b]``), never bounds: a loop ``range(a, b)`` over signed
+    runtime bounds keeps numba's negative-index wraparound in the loop body and LLVM
+    leaves it scalar (0.9 ns per element here against 0.1 ns vectorised); over
+    ``range(view.size)`` the index is provably non-negative and the loop vectorises.
+    """
+    for x in range(acc.size):
         acc[x] += w * np.float32(src[x])
-
-
-@numba.njit(cache=True, fastmath=True, inline="always")
-def _axpy(acc, src, w, a, b):
-    """acc[a:b] += w · src[a:b] (float32)."""
-    for x in range(a, b):
-        acc[x] += w * src[x]
 
 
 @numba.njit(cache=True, parallel=True, fastmath=True)
@@ -153,7 +151,7 @@ def fused_chunk(
                 acc = zc[yy - ya]
                 acc[xa:xb] = 0.0
                 for kk in range(-r, r + 1):
-                    _axpy_u(acc, raw[_clamp(zr + kk, 0, nzr - 1), yy], wz[kk + r], xa, xb)
+                    _axpy(acc[xa:xb], raw[_clamp(zr + kk, 0, nzr - 1), yy, xa:xb], wz[kk + r])
             m0, m1 = mix_index[k, 0], mix_index[k, 1]
             a0, a1 = mix_weight[k, 0], mix_weight[k, 1]
             j = own_map[k]
@@ -166,7 +164,7 @@ def fused_chunk(
                 inner = row[r : r + nx]
                 inner[ra:rb] = 0.0
                 for kk in range(-r, r + 1):
-                    _axpy(inner, zc[_clamp(y + kk, 0, ny - 1) - ya], w[kk + r], ra, rb)
+                    _axpy(inner[ra:rb], zc[_clamp(y + kk, 0, ny - 1) - ya, ra:rb], w[kk + r])
                 if ra == 0:
                     for x in range(r):
                         row[x] = row[r]
@@ -178,7 +176,7 @@ def fused_chunk(
                     # x: only over the run.
                     xs[x0:x1] = 0.0
                     for kk in range(2 * r + 1):
-                        _axpy(xs, row[kk : kk + nx], w[kk], x0, x1)
+                        _axpy(xs[x0:x1], row[kk + x0 : kk + x1], w[kk])
                     for x in range(x0, x1):
                         s = xs[x] + a0 * smaps[m0, y, x] + a1 * smaps[m1, y, x]
                         u = np.float32(raw[zr, y, x]) * scale32 + cmaps[j, y, x]
