@@ -2,12 +2,12 @@
 
 Two formats, chosen by the path's suffix:
 
-* ``.zarr`` — a Zarr v3 array, chunks of 32 slices × 512 × 512, Blosc-zstd (level 1)
-  with bit shuffling. Labels use 3 bits of every byte, so this compresses about 8× at
-  ~1 GB/s and releases the GIL; every chunk is written independently, so
-  ``dask.distributed`` workers write their own slices. Read it with
-  ``zarr.open_array(path)``, ``dask.array.from_zarr(path)`` or napari; the provenance
-  is the array attribute ``provenance``.
+* ``.zarr`` — a Zarr v3 array, chunks of 32 slices × about 512 × 512 (the slice split
+  into equal tiles, 514² for 2570² slices, so no chunk is mostly padding), Blosc-zstd
+  (level 1) with bit shuffling. Labels use 3 bits of every byte, so this compresses
+  about 10×; every chunk is written independently, so ``dask.distributed`` workers write
+  their own slices. Read it with ``zarr.open_array(path)``, ``dask.array.from_zarr(path)``
+  or napari; the provenance is the array attribute ``provenance``.
 * ``.tif`` / ``.tiff`` — a tiled, zlib-compressed BigTIFF, one page per slice (ImageJ,
   CT-Analyser), provenance in the ImageDescription of the first page. Slower to write
   (~40 Mvox/s).
@@ -21,6 +21,15 @@ from pathlib import Path
 import numpy as np
 
 LABEL_CHUNKS = (32, 512, 512)
+"""Nominal chunk shape; y and x are evened out by :func:`chunk_shape`."""
+
+
+def chunk_shape(shape) -> tuple[int, int, int]:
+    """Chunks of a label array: 32 slices, the slice split into equal ~512² tiles."""
+    nz, ny, nx = (int(s) for s in shape)
+    tiles = [max(1, round(n / c)) for n, c in zip((ny, nx), LABEL_CHUNKS[1:], strict=True)]
+    cy, cx = (-(-n // t) for n, t in zip((ny, nx), tiles, strict=True))
+    return min(LABEL_CHUNKS[0], nz), cy, cx
 
 
 def is_zarr(path) -> bool:
@@ -29,20 +38,33 @@ def is_zarr(path) -> bool:
 
 
 class ZarrLabelWriter:
-    """Writes label slabs into a Zarr array; picklable (reopens the array by path)."""
+    """Writes label slabs into a Zarr array; picklable (reopens the array by path).
+
+    Slabs that cover whole chunk rows along z (every slab of the segmentation: 32 slices
+    from a multiple of 32, or the last slices) are encoded here, tile by tile, with the
+    array's own Blosc settings (numcodecs, the library zarr's ``BloscCodec`` calls) on
+    two threads and stored under the array's chunk keys. zarr's own ``__setitem__``
+    gives the same files but spends 3–4 ns per voxel in its asyncio codec pipeline, 3×
+    the compression itself, and would be a fifth of a full-scan pass. Other slabs go
+    through ``__setitem__``. The tests read every chunk back with ``zarr.open_array``.
+    """
+
+    _CODEC = {"cname": "zstd", "clevel": 1, "shuffle": "bitshuffle"}
 
     def __init__(self, path, shape, description: str | None = None):
         import zarr
         from zarr.codecs import BloscCodec
 
         self.path = str(path)
-        chunks = tuple(min(c, s) for c, s in zip(LABEL_CHUNKS, shape, strict=True))
+        self.shape = tuple(int(s) for s in shape)
+        self.chunks = chunk_shape(self.shape)
         array = zarr.create_array(
             store=self.path,
-            shape=tuple(int(s) for s in shape),
-            chunks=chunks,
+            shape=self.shape,
+            chunks=self.chunks,
             dtype="uint8",
-            compressors=BloscCodec(cname="zstd", clevel=1, shuffle="bitshuffle"),
+            compressors=BloscCodec(**self._CODEC),
+            chunk_key_encoding={"name": "default", "separator": "/"},
             fill_value=0,
             overwrite=True,
         )
@@ -59,11 +81,45 @@ class ZarrLabelWriter:
             }
         )
         self._array = None
+        self._pool = None
 
     def __getstate__(self):
-        return {"path": self.path, "_array": None}
+        return {"path": self.path, "shape": self.shape, "chunks": self.chunks}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state, _array=None, _pool=None)
 
     def write(self, z0: int, labels: np.ndarray) -> None:
+        cz = self.chunks[0]
+        n = labels.shape[0]
+        if labels.shape[1:] != self.shape[1:] or z0 % cz or (n != cz and z0 + n != self.shape[0]):
+            return self._write_zarr(z0, labels)
+        from concurrent.futures import ThreadPoolExecutor
+
+        from numcodecs import Blosc
+
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(2)
+        codec = Blosc(
+            cname=self._CODEC["cname"], clevel=self._CODEC["clevel"], shuffle=Blosc.BITSHUFFLE
+        )
+        _, cy, cx = self.chunks
+        ny, nx = self.shape[1:]
+        root = Path(self.path) / "c" / str(z0 // cz)
+
+        def encode(tile):
+            i, j = tile
+            block = np.zeros(self.chunks, dtype=np.uint8)  # edge tiles padded with the fill
+            part = labels[:, i * cy : (i + 1) * cy, j * cx : (j + 1) * cx]
+            block[:n, : part.shape[1], : part.shape[2]] = part
+            folder = root / str(i)
+            folder.mkdir(parents=True, exist_ok=True)
+            (folder / str(j)).write_bytes(codec.encode(block))
+
+        tiles = [(i, j) for i in range(-(-ny // cy)) for j in range(-(-nx // cx))]
+        list(self._pool.map(encode, tiles))
+
+    def _write_zarr(self, z0: int, labels: np.ndarray) -> None:
         if self._array is None:
             import zarr
 
@@ -76,6 +132,9 @@ class ZarrLabelWriter:
 
     def close(self) -> None:
         self._array = None
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
 
 
 class TiffLabelWriter:
