@@ -47,7 +47,6 @@ from pipeline.ct._stream import (
     PRIMARY_LEVELS_PER_GRAY,
     ChunkEngine,
     ElementMaps,
-    label_counts,
 )
 from pipeline.ct._tessellation import PHASES, SpecimenAxis, TessellationAccumulator, fit_axis
 from pipeline.ct._thresholds import FractionThresholds, GrayHistogram, fraction_thresholds
@@ -562,10 +561,9 @@ def segment_scan(
 
 def _label_chunk(engine, z0, z1, keys, al_key, use_al, geometry, writer, pictures, keep=True):
     """Label one chunk, write it and pick its picture slices (also run on dask workers)."""
-    labels, tess, prepared = engine.labels(z0, z1, keys, al_key, use_al, geometry)
+    labels, counts, tess, prepared = engine.labels(z0, z1, keys, al_key, use_al, geometry)
     if writer is not None:
         writer.write(z0, labels)
-    counts = label_counts(labels)
     picked = pictures.pick(engine, z0, labels, prepared)
     return counts, tess, picked, (labels if keep else None)
 

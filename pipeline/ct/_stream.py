@@ -107,24 +107,29 @@ def fused_chunk(
     emap_index,
     disc,
     tess,
+    counts,
 ):
     """Smooth ``n_out`` slices of ``raw`` from index ``first``; histogram or classify.
 
     ``mode == 0`` adds ``hist[thread, smoothed level, unsmoothed level]``; ``mode == 1``
-    writes ``labels`` and adds ``tess[thread, disc, element, label]``. Only voxels inside
-    the mask runs are visited. The classification is that of the fraction-constrained
-    keys (see :func:`pipeline.ct._segment.scan_thresholds`), ties broken by the voxel's
-    global index hash.
+    writes ``labels`` and adds ``tess[thread, disc, element, label]`` and
+    ``counts[thread, label]``. Only voxels inside the mask runs are visited. The
+    classification is that of the fraction-constrained keys (see
+    :func:`pipeline.ct._segment.scan_thresholds`), ties broken by the voxel's global
+    index hash.
     """
     nzr, ny, nx = raw.shape
     r = (w.size - 1) // 2
-    top_p = float(N_PRIMARY - 1)
-    n_keys = keys.shape[0]
+    top_p = np.float32(N_PRIMARY - 1)
     n_bands = (ny + _BAND - 1) // _BAND
     scale32 = np.float32(scale)
     wz = w * scale32
-    salt_al = np.uint64(1)
-    salt_main = np.uint64(2)
+    kt = np.full(6, np.inf)  # main keys as (p, q) pairs, unused ones never passed
+    for n in range(keys.shape[0]):
+        kt[2 * n], kt[2 * n + 1] = keys[n, 0], keys[n, 1]
+    at = np.full(3, np.inf)  # aluminium key (q, p, hash); none: never passed
+    if use_al:
+        at[:] = al_key[:3]
     for band in numba.prange(n_bands):
         t = numba.get_thread_id()
         y0 = band * _BAND
@@ -134,6 +139,8 @@ def fused_chunk(
         zc = np.empty((yb - ya, nx), dtype=np.float32)
         row = np.empty(nx + 2 * r, dtype=np.float32)
         xs = np.empty(nx, dtype=np.float32)
+        p_row = np.empty(nx, dtype=np.float32)
+        q_row = np.empty(nx, dtype=np.float32)
         for k in range(n_out):
             zr = first + k
             # Columns the runs of this band need (with the kernel radius); none: skip.
@@ -177,56 +184,135 @@ def fused_chunk(
                     xs[x0:x1] = 0.0
                     for kk in range(2 * r + 1):
                         _axpy(xs[x0:x1], row[kk + x0 : kk + x1], w[kk])
-                    for x in range(x0, x1):
-                        s = xs[x] + a0 * smaps[m0, y, x] + a1 * smaps[m1, y, x]
-                        u = np.float32(raw[zr, y, x]) * scale32 + cmaps[j, y, x]
-                        p = min(max(np.rint(s * PRIMARY_LEVELS_PER_GRAY), 0.0), top_p)
-                        q = min(max(np.rint(u), 0.0), 255.0)
-                        if mode == 0:
-                            hist[t, int(p), int(q)] += 1
-                            continue
-                        index = start_index + np.uint64((k * ny + y) * nx + x)
-                        phase = 1
-                        if use_al and (
-                            q > al_key[0]
-                            or (
-                                q == al_key[0]
-                                and (
-                                    p > al_key[1]
-                                    or (p == al_key[1] and _splitmix(index, salt_al) >= al_key[2])
-                                )
-                            )
-                        ):
-                            phase = 4
-                        else:
-                            for n in range(n_keys):
-                                kp, ks = keys[n, 0], keys[n, 1]
-                                if p > kp or (
-                                    p == kp
-                                    and (
-                                        q > ks
-                                        or (q == ks and _splitmix(index, salt_main) >= keys[n, 2])
-                                    )
-                                ):
-                                    phase += 1
-                                else:
-                                    break
-                        labels[k, y, x] = phase
-                        e = emaps[emap_index[k], y, x]
-                        if e >= 0:
-                            tess[t, disc[k], e, phase] += 1
+                    n = x1 - x0
+                    pv, qv = p_row[:n], q_row[:n]
+                    _levels(
+                        xs[x0:x1],
+                        smaps[m0, y, x0:x1],
+                        smaps[m1, y, x0:x1],
+                        a0,
+                        a1,
+                        raw[zr, y, x0:x1],
+                        scale32,
+                        cmaps[j, y, x0:x1],
+                        pv,
+                        qv,
+                        top_p,
+                    )
+                    if mode == 0:
+                        for m in range(n):
+                            hist[t, int(pv[m]), int(qv[m])] += 1
+                        continue
+                    lab = labels[k, y, x0:x1]
+                    _classify(pv, qv, lab, kt, at)
+                    index = start_index + np.uint64((k * ny + y) * nx + x0)
+                    for m in range(n):
+                        if lab[m] == _TIE:
+                            lab[m] = _tie_phase(pv[m], qv[m], index + np.uint64(m), keys, at)
+                    _count_run(lab, emaps[emap_index[k], y, x0:x1], tess[t, disc[k]], counts[t])
 
 
-@numba.njit(cache=True, parallel=True)
-def label_counts(labels):
-    """Voxels per label 0 … 4 (np.bincount would cast the uint8 slab to 8-byte ints)."""
-    n = labels.shape[0]
-    local = np.zeros((n, 5), dtype=np.int64)
-    for k in numba.prange(n):
-        for y in range(labels.shape[1]):
-            for x in range(labels.shape[2]):
-                local[k, labels[k, y, x]] += 1
-    return local.sum(axis=0)
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _levels(xs, sm0, sm1, a0, a1, raw, scale, cmap, p_out, q_out, top_p):
+    """Quantised smoothed level ``p`` (1/4 gray) and unsmoothed level ``q`` of a run.
+
+    ``s = G * g + a0 (G_yx * c_m0) + a1 (G_yx * c_m1)`` and ``u = g + c_j`` (module
+    docstring); all arguments are views of the run, so the loop vectorises.
+    """
+    for x in range(xs.size):
+        s = xs[x] + a0 * sm0[x] + a1 * sm1[x]
+        u = np.float32(raw[x]) * scale + cmap[x]
+        p_out[x] = min(max(np.rint(s * PRIMARY_LEVELS_PER_GRAY), np.float32(0.0)), top_p)
+        q_out[x] = min(max(np.rint(u), np.float32(0.0)), np.float32(255.0))
+
+
+_SALT_AL = np.uint64(1)
+_SALT_MAIN = np.uint64(2)
+_TIE = 255
+"""Label placeholder of a voxel exactly on a key: resolved by its hash (:func:`_tie_phase`)."""
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _classify(p, q, lab, kt, at):
+    """Phase of every voxel of a run from its levels, branch-free so that it vectorises.
+
+    ``kt`` holds the (primary, secondary) levels of three main keys (unused keys +inf),
+    ``at`` the (unsmoothed, smoothed, hash) aluminium key (+inf: none). A voxel
+    is above key n when ``p > kp`` or ``p == kp and q > ks``; the phase is 1 plus the
+    number of consecutive main keys it is above, 4 if it is above the aluminium key.
+    Voxels on a key (``p == kp and q == ks``) need the hash: they get :data:`_TIE`.
+    """
+    kp0, ks0, kp1, ks1, kp2, ks2 = kt[0], kt[1], kt[2], kt[3], kt[4], kt[5]
+    aq, ap = at[0], at[1]
+    for x in range(p.size):
+        pv, qv = p[x], q[x]
+        c0 = (pv > kp0) | ((pv == kp0) & (qv > ks0))
+        c1 = c0 & ((pv > kp1) | ((pv == kp1) & (qv > ks1)))
+        c2 = c1 & ((pv > kp2) | ((pv == kp2) & (qv > ks2)))
+        al = (qv > aq) | ((qv == aq) & (pv > ap))
+        tie = (
+            ((pv == kp0) & (qv == ks0))
+            | ((pv == kp1) & (qv == ks1))
+            | ((pv == kp2) & (qv == ks2))
+            | ((qv == aq) & (pv == ap))
+        )
+        phase = np.uint8(1) + np.uint8(c0) + np.uint8(c1) + np.uint8(c2)
+        phase = np.uint8(4) if al else phase
+        lab[x] = np.uint8(_TIE) if tie else phase
+
+
+@numba.njit(cache=True)
+def _tie_phase(p, q, index, keys, al_key):
+    """Exact phase of a voxel on a key: ties broken by the hash of its global index."""
+    if q > al_key[0] or (
+        q == al_key[0]
+        and (p > al_key[1] or (p == al_key[1] and _splitmix(index, _SALT_AL) >= al_key[2]))
+    ):
+        return np.uint8(4)
+    phase = 1
+    for n in range(keys.shape[0]):
+        kp, ks = keys[n, 0], keys[n, 1]
+        if p > kp or (
+            p == kp and (q > ks or (q == ks and _splitmix(index, _SALT_MAIN) >= keys[n, 2]))
+        ):
+            phase += 1
+        else:
+            break
+    return np.uint8(phase)
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _count_run(lab, erow, tess_d, counts):
+    """Add a run's voxels per phase to ``counts`` and, per element, to ``tess_d``.
+
+    The element map is constant over stretches of tens of voxels, so each stretch is
+    counted by a vectorised loop rather than by one scattered increment per voxel.
+    """
+    n = lab.size
+    x = 0
+    while x < n:
+        e = erow[x]
+        xe = x + 1
+        while xe < n and erow[xe] == e:
+            xe += 1
+        part = lab[x:xe]
+        c1 = c2 = c3 = c4 = 0
+        for m in range(part.size):
+            v = part[m]
+            c1 += v == 1
+            c2 += v == 2
+            c3 += v == 3
+            c4 += v == 4
+        counts[1] += c1
+        counts[2] += c2
+        counts[3] += c3
+        counts[4] += c4
+        if e >= 0:
+            tess_d[e, 1] += c1
+            tess_d[e, 2] += c2
+            tess_d[e, 3] += c3
+            tess_d[e, 4] += c4
+        x = xe
 
 
 class ChunkEngine:
@@ -373,6 +459,7 @@ class ChunkEngine:
             np.zeros(prepared[2], dtype=np.int64),
             np.zeros(prepared[2], dtype=np.int64),
             np.zeros((1, 1, 1, 5), dtype=np.int64),
+            np.zeros((1, 5), dtype=np.int64),
         )
         return hist.sum(axis=0, dtype=np.int64)
 
@@ -382,6 +469,8 @@ class ChunkEngine:
         Returns
         -------
         labels : (z1 − z0, Y, X) uint8 ndarray
+        counts : (5,) int64 ndarray
+            Voxels per label.
         tess : (n_discs, n_elements, 5) int64 ndarray or None
             Voxels per label in every tessellation element (label 0 not counted).
         raw : the chunk's raw slices with halo, and the index of z0 in it
@@ -401,6 +490,7 @@ class ChunkEngine:
             emaps, emap_index = geometry.maps(z0, z1)
             disc = geometry.disc_of_slice[z0:z1]
             tess = np.zeros((n_threads, geometry.n_discs, geometry.n_elements, 5), dtype=np.int64)
+        counts = np.zeros((n_threads, 5), dtype=np.int64)
         fused_chunk(
             prepared[0],
             self.scale,
@@ -417,8 +507,11 @@ class ChunkEngine:
             emap_index,
             disc,
             tess,
+            counts,
         )
-        return labels, (None if geometry is None else tess.sum(axis=0)), prepared
+        counts = counts.sum(axis=0)
+        counts[0] = labels.size - counts[1:].sum()
+        return labels, counts, (None if geometry is None else tess.sum(axis=0)), prepared
 
     def corrected(self, prepared, k: int, column: int | None = None) -> np.ndarray:
         """Unsmoothed corrected gray values of output slice ``k`` (or one of its columns)."""
