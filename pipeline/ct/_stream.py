@@ -81,6 +81,95 @@ def _axpy(acc, src, w):
         acc[x] += w * np.float32(src[x])
 
 
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _axpy3(acc, s0, s1, s2, w0, w1, w2, assign):
+    """acc (+)= w0 · s0 + w1 · s1 + w2 · s2 over equal 1D views.
+
+    Three taps per sweep: a convolution is bound by the loads and stores of ``acc``, so
+    summing three sources in registers moves 5 values per element and 3 taps instead of 9.
+    """
+    if assign:
+        for x in range(acc.size):
+            acc[x] = w0 * np.float32(s0[x]) + w1 * np.float32(s1[x]) + w2 * np.float32(s2[x])
+    else:
+        for x in range(acc.size):
+            acc[x] += w0 * np.float32(s0[x]) + w1 * np.float32(s1[x]) + w2 * np.float32(s2[x])
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _convolve_z(acc, raw, zr, yy, xa, xb, wz):
+    """acc = Σ_k wz_k raw[zr + k − r, yy, xa:xb] (edge-replicated in z)."""
+    n_taps = wz.size
+    last = raw.shape[0] - 1
+    r = (n_taps - 1) // 2
+    acc[:] = 0.0
+    k = 0
+    while k + 3 <= n_taps:
+        z = zr - r + k
+        _axpy3(
+            acc,
+            raw[_clamp(z, 0, last), yy, xa:xb],
+            raw[_clamp(z + 1, 0, last), yy, xa:xb],
+            raw[_clamp(z + 2, 0, last), yy, xa:xb],
+            wz[k],
+            wz[k + 1],
+            wz[k + 2],
+            k == 0,
+        )
+        k += 3
+    while k < n_taps:
+        _axpy(acc, raw[_clamp(zr - r + k, 0, last), yy, xa:xb], wz[k])
+        k += 1
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _convolve_y(acc, zc, y, ya, ny, ra, rb, w):
+    """acc = Σ_k w_k zc[y + k − r − ya, ra:rb] (rows of the band buffer, edge-replicated)."""
+    n_taps = w.size
+    r = (n_taps - 1) // 2
+    acc[:] = 0.0
+    k = 0
+    while k + 3 <= n_taps:
+        yk = y - r + k
+        _axpy3(
+            acc,
+            zc[_clamp(yk, 0, ny - 1) - ya, ra:rb],
+            zc[_clamp(yk + 1, 0, ny - 1) - ya, ra:rb],
+            zc[_clamp(yk + 2, 0, ny - 1) - ya, ra:rb],
+            w[k],
+            w[k + 1],
+            w[k + 2],
+            k == 0,
+        )
+        k += 3
+    while k < n_taps:
+        _axpy(acc, zc[_clamp(y - r + k, 0, ny - 1) - ya, ra:rb], w[k])
+        k += 1
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _convolve_x(acc, row, x0, x1, w):
+    """acc = Σ_k w_k row[x0 + k : x1 + k] (the padded row buffer)."""
+    n_taps = w.size
+    acc[:] = 0.0
+    k = 0
+    while k + 3 <= n_taps:
+        _axpy3(
+            acc,
+            row[x0 + k : x1 + k],
+            row[x0 + k + 1 : x1 + k + 1],
+            row[x0 + k + 2 : x1 + k + 2],
+            w[k],
+            w[k + 1],
+            w[k + 2],
+            k == 0,
+        )
+        k += 3
+    while k < n_taps:
+        _axpy(acc, row[x0 + k : x1 + k], w[k])
+        k += 1
+
+
 @numba.njit(cache=True, parallel=True, fastmath=True)
 def fused_chunk(
     raw,
@@ -155,10 +244,7 @@ def fused_chunk(
             xa, xb = max(xa - r, 0), min(xb + r, nx)
             # z: 1D convolution of the raw rows of the band (edge-replicated).
             for yy in range(ya, yb):
-                acc = zc[yy - ya]
-                acc[xa:xb] = 0.0
-                for kk in range(-r, r + 1):
-                    _axpy(acc[xa:xb], raw[_clamp(zr + kk, 0, nzr - 1), yy, xa:xb], wz[kk + r])
+                _convolve_z(zc[yy - ya, xa:xb], raw, zr, yy, xa, xb, wz)
             m0, m1 = mix_index[k, 0], mix_index[k, 1]
             a0, a1 = mix_weight[k, 0], mix_weight[k, 1]
             j = own_map[k]
@@ -168,10 +254,7 @@ def fused_chunk(
                     continue
                 # y: into the padded row buffer, over the columns of this row's runs.
                 ra, rb = max(starts[i0] - r, 0), min(stops[i1 - 1] + r, nx)
-                inner = row[r : r + nx]
-                inner[ra:rb] = 0.0
-                for kk in range(-r, r + 1):
-                    _axpy(inner[ra:rb], zc[_clamp(y + kk, 0, ny - 1) - ya, ra:rb], w[kk + r])
+                _convolve_y(row[r + ra : r + rb], zc, y, ya, ny, ra, rb, w)
                 if ra == 0:
                     for x in range(r):
                         row[x] = row[r]
@@ -181,9 +264,7 @@ def fused_chunk(
                 for i in range(i0, i1):
                     x0, x1 = starts[i], stops[i]
                     # x: only over the run.
-                    xs[x0:x1] = 0.0
-                    for kk in range(2 * r + 1):
-                        _axpy(xs[x0:x1], row[kk + x0 : kk + x1], w[kk])
+                    _convolve_x(xs[x0:x1], row, x0, x1, w)
                     n = x1 - x0
                     pv, qv = p_row[:n], q_row[:n]
                     _levels(
