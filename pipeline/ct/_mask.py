@@ -7,8 +7,6 @@ import numpy as np
 from scipy import ndimage
 from skimage.filters import threshold_otsu
 
-from pipeline.ct._preprocess import to_gray8
-
 _COARSE_TARGET = 200
 _CLOSING_PX = 16
 """Closing radius in full-resolution pixels on the coarse grid (0.16 mm at 10 µm)."""
@@ -30,15 +28,40 @@ def air_threshold(planes: np.ndarray) -> float:
         the binder off the surface; halfway down to the air peak keeps the binder while
         the box filter keeps noise out.
     """
-    # One slice at a time: 12 full-size float slices would cost 300 MB.
-    smoothed = np.stack(
-        [ndimage.uniform_filter(to_gray8(np.asarray(p)), size=3)[::2, ::2] for p in planes]
-    )
+    smoothed = np.stack([_box3_every_other(np.asarray(p), _scale(p)) for p in planes])
     otsu = float(threshold_otsu(smoothed))
     below = smoothed[smoothed < otsu]
     hist, edges = np.histogram(below, bins=64)
     air_peak = 0.5 * (edges[np.argmax(hist)] + edges[np.argmax(hist) + 1])
     return 0.5 * (air_peak + otsu)
+
+
+def _scale(plane) -> float:
+    """Factor to the 8-bit scale: 1/256 for 16-bit data (as :func:`to_gray8`)."""
+    return 1.0 / 256.0 if np.asarray(plane).dtype == np.uint16 else 1.0
+
+
+@numba.njit(cache=True, parallel=True)
+def _box3_every_other(plane, scale):
+    """3 × 3 box mean (edge-replicated) at every other row and column, times ``scale``.
+
+    Equals ``ndimage.uniform_filter(to_gray8(plane), 3)[::2, ::2]`` up to float rounding
+    (at the edge ``mode="reflect"`` repeats the edge pixel, as here) without filtering
+    the three quarters of the slice that are thrown away.
+    """
+    ny, nx = plane.shape
+    out = np.empty(((ny + 1) // 2, (nx + 1) // 2), dtype=np.float32)
+    for i in numba.prange(out.shape[0]):
+        y = 2 * i
+        for j in range(out.shape[1]):
+            x = 2 * j
+            total = 0.0
+            for dy in range(-1, 2):
+                yy = min(max(y + dy, 0), ny - 1)
+                for dx in range(-1, 2):
+                    total += plane[yy, min(max(x + dx, 0), nx - 1)]
+            out[i, j] = total * scale / 9.0
+    return out
 
 
 def _coarse_factor(shape_yx: tuple[int, int]) -> int:

@@ -190,17 +190,11 @@ def fit_cupping(
         histogram maximum); bands beyond :math:`r^2/R^2 = 0.85` are left out because
         the partial volume with the surrounding air darkens the rim.
     """
-    hist = np.zeros((n_bands, 256))
+    hist = np.zeros((n_bands, 256), dtype=np.int64)
     for plane, mask, (cy, cx) in zip(planes, masks, centers_yx, strict=True):
-        ny, nx = plane.shape
-        y = np.arange(ny)[:, None] - cy
-        x = np.arange(nx)[None, :] - cx
-        u = (y * y + x * x) / radius_vox**2
-        band = np.minimum((u / _CUPPING_U_MAX * n_bands).astype(int), n_bands - 1)
-        gray = np.clip(np.rint(plane), 0, 255).astype(int)
-        keep = mask & (u < _CUPPING_U_MAX)
-        flat = band[keep] * 256 + gray[keep]
-        hist += np.bincount(flat, minlength=n_bands * 256).reshape(n_bands, 256)
+        _band_histogram(
+            np.asarray(plane, dtype=np.float32), mask, float(cy), float(cx), radius_vox**2, hist
+        )
     u_mid, peaks, weights = [], [], []
     for b in range(n_bands):
         if hist[b].sum() < 100:
@@ -218,6 +212,24 @@ def fit_cupping(
     design = np.column_stack([np.ones(len(u_mid)), u_mid]) * w[:, None]
     coef, *_ = np.linalg.lstsq(design, np.asarray(peaks) * w, rcond=None)
     return float(coef[1])
+
+
+@numba.njit(cache=True)
+def _band_histogram(plane, mask, cy, cx, r2, hist):
+    """Add a slice's masked gray values (rounded, 0–255) per radial band of u = r²/R²."""
+    n_bands = hist.shape[0]
+    for y in range(plane.shape[0]):
+        dy = y - cy
+        for x in range(plane.shape[1]):
+            if not mask[y, x]:
+                continue
+            dx = x - cx
+            u = (dy * dy + dx * dx) / r2
+            if u >= _CUPPING_U_MAX:
+                continue
+            band = min(int(u / _CUPPING_U_MAX * n_bands), n_bands - 1)
+            gray = int(min(max(np.rint(plane[y, x]), np.float32(0.0)), np.float32(255.0)))
+            hist[band, gray] += 1
 
 
 def gaussian_weights(sigma_vox: float) -> np.ndarray:

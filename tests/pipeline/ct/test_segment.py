@@ -159,3 +159,30 @@ def test_sixteen_bit_input_gives_same_labels(tmp_path, small_scan, small_labels)
         segment_scan(stack, survey, settings, th, labels_out=out)
         labels.append(out)
     assert np.array_equal(labels[0], labels[1])
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
+def test_subsampled_box_mean_equals_scipy_uniform_filter(dtype):
+    from pipeline.ct._mask import _box3_every_other, _scale
+    from pipeline.ct._preprocess import to_gray8
+
+    plane = (np.random.default_rng(1).random((101, 64)) * 200).astype(dtype)
+    expected = ndimage.uniform_filter(to_gray8(plane), size=3)[::2, ::2]
+    np.testing.assert_allclose(_box3_every_other(plane, _scale(plane)), expected, rtol=1e-6)
+
+
+def test_cupping_band_histogram_equals_numpy_binning():
+    from pipeline.ct._preprocess import _CUPPING_U_MAX, _band_histogram
+
+    rng = np.random.default_rng(2)
+    plane = (rng.random((80, 90)) * 300 - 20).astype(np.float32)
+    mask = rng.random((80, 90)) < 0.8
+    cy, cx, radius = 41.3, 44.8, 38.0
+    hist = np.zeros((12, 256), dtype=np.int64)
+    _band_histogram(plane, mask, cy, cx, radius**2, hist)
+    u = ((np.arange(80)[:, None] - cy) ** 2 + (np.arange(90)[None, :] - cx) ** 2) / radius**2
+    band = np.minimum((u / _CUPPING_U_MAX * 12).astype(int), 11)
+    gray = np.clip(np.rint(plane), 0, 255).astype(int)
+    keep = mask & (u < _CUPPING_U_MAX)
+    expected = np.bincount(band[keep] * 256 + gray[keep], minlength=12 * 256).reshape(12, 256)
+    assert np.array_equal(hist, expected)
