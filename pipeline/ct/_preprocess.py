@@ -285,28 +285,37 @@ def _convolve_z(src, w, dst, z0):
                     dst[k0, y, x] += wk * src[zz, y, x]
 
 
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _axpy(acc, src, w):
+    """acc += w · src over two equal 1D views (integer or float src).
+
+    Callers pass slices (``acc[a:b]``), never bounds: a loop ``range(a, b)`` over signed
+    runtime bounds keeps numba's negative-index wraparound in the loop body and LLVM
+    leaves it scalar (0.9 ns per element here against 0.1 ns vectorised); over
+    ``range(view.size)`` the index is provably non-negative and the loop vectorises.
+    """
+    for x in range(acc.size):
+        acc[x] += w * np.float32(src[x])
+
+
 @numba.njit(cache=True, parallel=True, fastmath=True)
 def _convolve_yx(src, w, dst):
-    """Convolve every slice along y, then x."""
+    """Convolve every slice along y, then x (edge-replicated), rows in parallel."""
     nz, ny, nx = src.shape
     r = (w.size - 1) // 2
-    for z in numba.prange(nz):
-        row = np.empty(nx + 2 * r, dtype=np.float32)
-        tmp = np.zeros((ny, nx), dtype=np.float32)
-        for y in range(ny):
+    tmp = np.empty((ny, nx), dtype=np.float32)
+    for z in range(nz):
+        for y in numba.prange(ny):
+            acc = tmp[y]
+            acc[:] = 0.0
             for k in range(-r, r + 1):
-                yy = min(max(y + k, 0), ny - 1)
-                wk = w[k + r]
-                for x in range(nx):
-                    tmp[y, x] += wk * src[z, yy, x]
-        for y in range(ny):
-            for x in range(nx):
-                row[x + r] = tmp[y, x]
-            for x in range(r):
-                row[x] = tmp[y, 0]
-                row[nx + r + x] = tmp[y, nx - 1]
-            for x in range(nx):
-                acc = np.float32(0.0)
-                for k in range(2 * r + 1):
-                    acc += w[k] * row[x + k]
-                dst[z, y, x] = acc
+                _axpy(acc, src[z, min(max(y + k, 0), ny - 1)], w[k + r])
+        for y in numba.prange(ny):
+            row = np.empty(nx + 2 * r, dtype=np.float32)
+            row[r : r + nx] = tmp[y]
+            row[:r] = tmp[y, 0]
+            row[r + nx :] = tmp[y, nx - 1]
+            out = dst[z, y]
+            out[:] = 0.0
+            for k in range(2 * r + 1):
+                _axpy(out, row[k : k + nx], w[k])

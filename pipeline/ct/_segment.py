@@ -47,6 +47,7 @@ from pipeline.ct._stream import (
     PRIMARY_LEVELS_PER_GRAY,
     ChunkEngine,
     ElementMaps,
+    SlabReader,
 )
 from pipeline.ct._tessellation import PHASES, SpecimenAxis, TessellationAccumulator, fit_axis
 from pipeline.ct._thresholds import FractionThresholds, GrayHistogram, fraction_thresholds
@@ -188,31 +189,30 @@ def survey_scan(
     areas = np.zeros(nz, dtype=np.int64)
     centroids = np.full((nz, 2), np.nan)
     border = 0
-    buffer = np.empty((min(CHUNK, nz), ny, nx), dtype=dtype)  # reused: no page faults
-    with ThreadPoolExecutor(numba.get_num_threads()) as pool:
-        for g in _progress(range(n_groups), "survey", progress):
-            z0, z1 = g * CHUNK, min((g + 1) * CHUNK, nz)
-            raw = buffer[: z1 - z0]
-            if hasattr(stack, "read_into"):
-                stack.read_into(z0, z1, raw)
-            else:
-                raw[:] = np.asarray(stack[z0:z1])
-            coarse, sums = survey_planes(raw, scale, b, rho, n_rho, settings.ring_removal)
-            runs = list(
-                pool.map(plane_runs, raw, coarse, [scale] * (z1 - z0), [threshold] * (z1 - z0))
-            )
-            for k, (counts, starts, stops) in enumerate(runs):
-                z = z0 + k
-                row_counts[z * ny : (z + 1) * ny] = counts
-                all_starts.append(starts)
-                all_stops.append(stops)
-                area, cy, cx, edge = _run_moments(counts, starts, stops, nx)
-                areas[z] = area
-                if area:
-                    centroids[z] = (cy, cx)
-                    border += edge
-            if settings.ring_removal:
-                ring_signals[g] = ring_signal(sums.sum(axis=0), z1 - z0, rho, settings)
+    reader = SlabReader(stack, min(CHUNK, nz), dtype)
+    try:
+        with ThreadPoolExecutor(numba.get_num_threads()) as pool:
+            for g in _progress(range(n_groups), "survey", progress):
+                z0, z1 = g * CHUNK, min((g + 1) * CHUNK, nz)
+                raw = reader.read(z0, z1, ahead=(z1, min(z1 + CHUNK, nz)))
+                coarse, sums = survey_planes(raw, scale, b, rho, n_rho, settings.ring_removal)
+                runs = list(
+                    pool.map(plane_runs, raw, coarse, [scale] * (z1 - z0), [threshold] * (z1 - z0))
+                )
+                for k, (counts, starts, stops) in enumerate(runs):
+                    z = z0 + k
+                    row_counts[z * ny : (z + 1) * ny] = counts
+                    all_starts.append(starts)
+                    all_stops.append(stops)
+                    area, cy, cx, edge = _run_moments(counts, starts, stops, nx)
+                    areas[z] = area
+                    if area:
+                        centroids[z] = (cy, cx)
+                        border += edge
+                if settings.ring_removal:
+                    ring_signals[g] = ring_signal(sums.sum(axis=0), z1 - z0, rho, settings)
+    finally:
+        reader.close()
     if not areas.any():
         raise InputError(
             f"specimen mask is empty (air threshold {threshold:.1f}): expected a specimen "
@@ -311,8 +311,12 @@ def scan_histogram(
 
         return histogram_on_cluster(client, engine, chunks)
     hist = np.zeros((N_PRIMARY, N_SCORE), dtype=np.int64)
-    for z0, z1 in _progress(chunks, "histogram", progress):
-        hist += engine.histogram(z0, z1)
+    engine.sequential = True
+    try:
+        for z0, z1 in _progress(chunks, "histogram", progress):
+            hist += engine.histogram(z0, z1)
+    finally:
+        engine.close()
     return hist
 
 
@@ -535,18 +539,24 @@ def segment_scan(
                 client, engine, chunks, keys, al_key, use_al, geometry, writer, pictures
             )
         else:
+            engine.sequential = True
             results = (
                 _label_chunk(engine, z0, z1, keys, al_key, use_al, geometry, writer, pictures)
                 for z0, z1 in chunks
             )
-        for (z0, z1), result in zip(chunks, _progress(results, "labels", progress), strict=True):
-            chunk_counts, tess, picked, labels = result
-            counts += chunk_counts
-            if accumulator is not None:
-                accumulator.counts += tess
-            pictures.merge(picked)
-            if labels_out is not None:
-                labels_out[z0:z1] = labels
+        try:
+            for (z0, z1), result in zip(
+                chunks, _progress(results, "labels", progress), strict=True
+            ):
+                chunk_counts, tess, picked, labels = result
+                counts += chunk_counts
+                if accumulator is not None:
+                    accumulator.counts += tess
+                pictures.merge(picked)
+                if labels_out is not None:
+                    labels_out[z0:z1] = labels
+        finally:
+            engine.close()
     inside = counts[1:].sum()
     achieved = dict(zip(PHASES, (counts[1:] / inside).tolist(), strict=True))
     return Segmentation(

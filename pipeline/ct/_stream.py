@@ -25,6 +25,7 @@ import numpy as np
 
 from pipeline.ct._preprocess import (
     PreprocessSettings,
+    _axpy,
     _convolve_yx,
     gaussian_weights,
     rotation_radius,
@@ -69,19 +70,6 @@ def _fill_correction(out, rho, ring, use_ring, cy, cx, r2_scale, coef, use_cup):
 
 
 @numba.njit(cache=True, fastmath=True, inline="always")
-def _axpy(acc, src, w):
-    """acc += w · src over two equal 1D views (integer or float src).
-
-    Callers pass slices (``acc[a:b]``), never bounds: a loop ``range(a, b)`` over signed
-    runtime bounds keeps numba's negative-index wraparound in the loop body and LLVM
-    leaves it scalar (0.9 ns per element here against 0.1 ns vectorised); over
-    ``range(view.size)`` the index is provably non-negative and the loop vectorises.
-    """
-    for x in range(acc.size):
-        acc[x] += w * np.float32(src[x])
-
-
-@numba.njit(cache=True, fastmath=True, inline="always")
 def _axpy3(acc, s0, s1, s2, w0, w1, w2, assign):
     """acc (+)= w0 · s0 + w1 · s1 + w2 · s2 over equal 1D views.
 
@@ -97,7 +85,7 @@ def _axpy3(acc, s0, s1, s2, w0, w1, w2, assign):
 
 
 @numba.njit(cache=True, fastmath=True, inline="always")
-def _convolve_z(acc, raw, zr, yy, xa, xb, wz):
+def _taps_z(acc, raw, zr, yy, xa, xb, wz):
     """acc = Σ_k wz_k raw[zr + k − r, yy, xa:xb] (edge-replicated in z)."""
     n_taps = wz.size
     last = raw.shape[0] - 1
@@ -123,7 +111,7 @@ def _convolve_z(acc, raw, zr, yy, xa, xb, wz):
 
 
 @numba.njit(cache=True, fastmath=True, inline="always")
-def _convolve_y(acc, zc, y, ya, ny, ra, rb, w):
+def _taps_y(acc, zc, y, ya, ny, ra, rb, w):
     """acc = Σ_k w_k zc[y + k − r − ya, ra:rb] (rows of the band buffer, edge-replicated)."""
     n_taps = w.size
     r = (n_taps - 1) // 2
@@ -148,7 +136,7 @@ def _convolve_y(acc, zc, y, ya, ny, ra, rb, w):
 
 
 @numba.njit(cache=True, fastmath=True, inline="always")
-def _convolve_x(acc, row, x0, x1, w):
+def _taps_x(acc, row, x0, x1, w):
     """acc = Σ_k w_k row[x0 + k : x1 + k] (the padded row buffer)."""
     n_taps = w.size
     acc[:] = 0.0
@@ -244,7 +232,7 @@ def fused_chunk(
             xa, xb = max(xa - r, 0), min(xb + r, nx)
             # z: 1D convolution of the raw rows of the band (edge-replicated).
             for yy in range(ya, yb):
-                _convolve_z(zc[yy - ya, xa:xb], raw, zr, yy, xa, xb, wz)
+                _taps_z(zc[yy - ya, xa:xb], raw, zr, yy, xa, xb, wz)
             m0, m1 = mix_index[k, 0], mix_index[k, 1]
             a0, a1 = mix_weight[k, 0], mix_weight[k, 1]
             j = own_map[k]
@@ -254,7 +242,7 @@ def fused_chunk(
                     continue
                 # y: into the padded row buffer, over the columns of this row's runs.
                 ra, rb = max(starts[i0] - r, 0), min(stops[i1 - 1] + r, nx)
-                _convolve_y(row[r + ra : r + rb], zc, y, ya, ny, ra, rb, w)
+                _taps_y(row[r + ra : r + rb], zc, y, ya, ny, ra, rb, w)
                 if ra == 0:
                     for x in range(r):
                         row[x] = row[r]
@@ -264,7 +252,7 @@ def fused_chunk(
                 for i in range(i0, i1):
                     x0, x1 = starts[i], stops[i]
                     # x: only over the run.
-                    _convolve_x(xs[x0:x1], row, x0, x1, w)
+                    _taps_x(xs[x0:x1], row, x0, x1, w)
                     n = x1 - x0
                     pv, qv = p_row[:n], q_row[:n]
                     _levels(
@@ -396,6 +384,67 @@ def _count_run(lab, erow, tess_d, counts):
         x = xe
 
 
+class SlabReader:
+    """Reads slabs of a stack into two reused buffers, the next slab in the background.
+
+    ``read(z0, z1, ahead=(n0, n1))`` returns slices z0 … z1 − 1 and starts reading
+    n0 … n1 − 1 into the other buffer on a thread (file reads release the GIL), so that
+    the read — 0.3 ns per voxel on one core while the other waits — overlaps the
+    parallel kernels. The returned slab stays valid until the next ``read``. Buffers are
+    kept because fresh large allocations fault every page (as slow as the read itself on
+    virtual machines).
+    """
+
+    def __init__(self, stack, max_slices: int, dtype):
+        self.stack = stack
+        self.shape = (int(max_slices), *(int(s) for s in stack.shape[1:]))
+        self.dtype = np.dtype(dtype)
+        self._buffers: list = [None, None]
+        self._current = 1
+        self._pending = None  # ((n0, n1), future, buffer index)
+        self._pool = None
+
+    def _slab(self, index: int, z0: int, z1: int) -> np.ndarray:
+        if self._buffers[index] is None:
+            self._buffers[index] = np.empty(self.shape, dtype=self.dtype)
+        return self._buffers[index][: z1 - z0]
+
+    def _fill(self, out: np.ndarray, z0: int, z1: int) -> np.ndarray:
+        if hasattr(self.stack, "read_into"):
+            return self.stack.read_into(z0, z1, out)
+        out[:] = np.asarray(self.stack[z0:z1])
+        return out
+
+    def read(self, z0: int, z1: int, ahead: tuple[int, int] | None = None) -> np.ndarray:
+        slab = None
+        if self._pending is not None:
+            wanted, future, index = self._pending
+            self._pending = None
+            future.result()  # also when unwanted: its buffer is about to be reused
+            if wanted == (z0, z1):
+                slab, self._current = self._slab(index, z0, z1), index
+        if slab is None:
+            self._current = 1 - self._current
+            slab = self._fill(self._slab(self._current, z0, z1), z0, z1)
+        if ahead is not None and ahead[1] > ahead[0] and hasattr(self.stack, "read_into"):
+            from concurrent.futures import ThreadPoolExecutor
+
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(1)
+            index = 1 - self._current
+            out = self._slab(index, *ahead)
+            self._pending = (tuple(ahead), self._pool.submit(self._fill, out, *ahead), index)
+        return slab
+
+    def close(self) -> None:
+        if self._pending is not None:
+            self._pending[1].result()
+            self._pending = None
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+
 class ChunkEngine:
     """Per-chunk work of a scan: everything a chunk needs is derived from the survey.
 
@@ -407,6 +456,9 @@ class ChunkEngine:
 
     The engine is picklable (it holds the stack reader and the survey), so that a
     ``dask.distributed`` worker can run :meth:`histogram` and :meth:`labels` itself.
+    Set ``sequential = True`` when the chunks are processed in order (a local pass):
+    each chunk's read then also starts the next one's in the background; call
+    :meth:`close` after the pass.
     """
 
     def __init__(self, stack, survey, settings: PreprocessSettings):
@@ -418,13 +470,16 @@ class ChunkEngine:
         sigma = settings.smoothing_sigma_vox
         self.weights = gaussian_weights(sigma) if sigma > 0 else np.ones(1, dtype=np.float32)
         self.halo = (self.weights.size - 1) // 2
+        self.sequential = False
         self._rho = None
+        self._reader = None
         self._buffers: dict = {}
         self._slot_of: dict[int, int] = {}
 
     def __getstate__(self):
         state = self.__dict__.copy()
         state["_rho"], state["_buffers"], state["_slot_of"] = None, {}, {}
+        state["_reader"], state["sequential"] = None, False
         return state
 
     def _buffer(self, name: str, shape, dtype) -> np.ndarray:
@@ -486,16 +541,23 @@ class ChunkEngine:
         self._slot_of[group] = slot
         return slot
 
+    def _halo_range(self, z0: int, z1: int) -> tuple[int, int]:
+        return max(z0 - self.halo, 0), min(z1 + self.halo, self.shape[0])
+
+    def close(self) -> None:
+        """Finish a pending background read (the engine can be used again after)."""
+        if self._reader is not None:
+            self._reader.close()
+            self._reader = None
+
     def _prepare(self, z0: int, z1: int):
         nz = self.shape[0]
-        h0, h1 = max(z0 - self.halo, 0), min(z1 + self.halo, nz)
-        ny, nx = self.shape[1:]
-        buffer = self._buffer("raw", (CHUNK + 2 * self.halo, ny, nx), self.dtype)
-        raw = buffer[: h1 - h0]
-        if hasattr(self.stack, "read_into"):
-            self.stack.read_into(h0, h1, raw)
-        else:
-            raw[:] = np.asarray(self.stack[h0:h1])
+        h0, h1 = self._halo_range(z0, z1)
+        if self._reader is None:
+            self._reader = SlabReader(self.stack, CHUNK + 2 * self.halo, self.dtype)
+        # In a sequential pass the next chunk is read while this one is processed.
+        ahead = self._halo_range(z1, min(z1 + CHUNK, nz)) if self.sequential else None
+        raw = self._reader.read(h0, h1, ahead=ahead)
         groups = list(range(h0 // CHUNK, (h1 - 1) // CHUNK + 1))
         local = {g: self.correction_maps(g, keep=groups) for g in groups}
         cmaps, smaps = self._buffers["c"], self._buffers["s"]
