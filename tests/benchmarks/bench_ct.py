@@ -8,7 +8,10 @@ Run ``python tests/benchmarks/bench_ct.py`` (``make bench``). Options:
 ``--workdir DIR``             where the stacks are written (needs ~8 GB for the default).
 
 Each pipeline runs in its own child process so that its peak resident memory
-(``ru_maxrss``) is its own. Prints stage times, throughput and peak memory, then the
+(``ru_maxrss``) is its own. The streamed child first runs once, untimed, on a small
+stack to load its compiled kernels (reported as the warm-up). Stacks are flushed to disk
+(``os.sync``) before they are read, and are then read from the page cache: the figures
+are the pipeline's, not the disk's. Prints stage times, throughput and peak memory, then the
 ratios against the naive in-memory pipeline (whole volume, scipy.ndimage +
 scikit-image + numpy, the same stages: mask, cupping correction, smoothing, thresholds,
 labels written, tessellation) on the same ≈1 Gvox stack.
@@ -19,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
+import os
 import resource
 import shutil
 import sys
@@ -64,7 +68,26 @@ def write_stack(path: Path, n_slices: int, size: int, voxel_um: float = 10.0) ->
     return path
 
 
-def _streamed(path: str, out_dir: str, queue) -> None:
+def _streamed(path: str, out_dir: str, warm: str | None, queue) -> None:
+    """The streamed pipeline on ``path``; ``warm``: first run it untimed on that stack.
+
+    The warm-up loads the compiled numba kernels from their cache (a few seconds once
+    per process; the first run after installing compiles them, about a minute), which
+    is not throughput. Its time is reported as ``warm-up``.
+    """
+    warm_s = None
+    if warm is not None:
+        t = time.perf_counter()
+        _run_streamed(warm, out_dir)
+        warm_s = time.perf_counter() - t
+        shutil.rmtree(Path(out_dir) / "labels.zarr", ignore_errors=True)
+    result = _run_streamed(path, out_dir)
+    result["warm_up_s"] = warm_s
+    result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    queue.put(result)
+
+
+def _run_streamed(path: str, out_dir: str) -> dict:
     from pipeline.ct import (
         PreprocessSettings,
         scan_histogram,
@@ -108,14 +131,7 @@ def _streamed(path: str, out_dir: str, queue) -> None:
     error = max(
         abs(seg.achieved[p] - v) for p, v in zip(seg.achieved, TARGETS.values(), strict=True)
     )
-    queue.put(
-        {
-            "times": times,
-            "n_voxels": stack.n_voxels,
-            "max_fraction_error": error,
-            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        }
-    )
+    return {"times": times, "n_voxels": stack.n_voxels, "max_fraction_error": error}
 
 
 def _naive(path: str, out_dir: str, queue) -> None:
@@ -205,6 +221,10 @@ def _print(name: str, result: dict) -> float:
     )
     for stage, seconds in result["times"].items():
         print(f"  {stage:28s} {seconds:8.1f} s")
+    if result.get("warm_up_s") is not None:
+        print(
+            f"  (not timed: warm-up run loading the compiled kernels {result['warm_up_s']:.1f} s)"
+        )
     if "max_fraction_error" in result:
         print(f"  max |achieved - target| fraction: {result['max_fraction_error']:.2e}")
     return total
@@ -228,14 +248,16 @@ def main(argv=None) -> int:
     try:
         (work / "out").mkdir(exist_ok=True)
         report, missed = {}, []
+        warm = str(write_stack(work / "warm.tif", 48, 512))
         if args.slices > 0:
             t = time.perf_counter()
             full = write_stack(work / "full.tif", args.slices, args.size)
+            os.sync()  # no write-back of the new stack during the timed run
             print(
                 f"wrote {args.size}x{args.size}x{args.slices} stack in "
                 f"{time.perf_counter() - t:.0f} s"
             )
-            streamed = _in_child(_streamed, str(full), str(work / "out"))
+            streamed = _in_child(_streamed, str(full), str(work / "out"), warm)
             total = _print("streamed (full size)", streamed)
             full.unlink()
             shutil.rmtree(work / "out" / "labels.zarr", ignore_errors=True)
@@ -247,7 +269,8 @@ def main(argv=None) -> int:
             n_slices = 954
             side = int(round((args.naive_gvox * 1e9 / n_slices) ** 0.5))
             small = write_stack(work / "naive.tif", n_slices, side)
-            s = _in_child(_streamed, str(small), str(work / "out"))
+            os.sync()
+            s = _in_child(_streamed, str(small), str(work / "out"), warm)
             n = _in_child(_naive, str(small), str(work / "out"))
             ts, tn = _print(f"streamed ({side}x{side}x{n_slices})", s), _print("naive", n)
             print(
