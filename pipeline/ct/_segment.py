@@ -6,7 +6,7 @@ grow with the stack:
 1. survey: air threshold, specimen mask per slice (kept as row runs: V_VOI, axis), ring
    profiles, cupping;
 2. histogram: correct and smooth, accumulate the joint histogram of the smoothed gray
-   value (1/16 gray level) and the unsmoothed corrected gray value inside the mask;
+   value (1/4 gray level) and the unsmoothed corrected gray value inside the mask;
 3. labelling: correct and smooth again, classify against the fraction-constrained
    thresholds, write the label stack, count phases and tessellation elements, keep the
    picture slices.
@@ -329,7 +329,7 @@ class ScanThresholds:
     method : str
         ``"unsmoothed-al"`` or ``"smoothed"``.
     main : FractionThresholds
-        Thresholds on the smoothed gray value (1/16 levels; secondary key the unsmoothed
+        Thresholds on the smoothed gray value (1/4 levels; secondary key the unsmoothed
         value): pore < binder < sucrose (< aluminium for ``"smoothed"``).
     aluminium : FractionThresholds or None
         Aluminium cut on the unsmoothed gray value (secondary key the smoothed value).

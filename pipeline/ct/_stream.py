@@ -618,6 +618,9 @@ class ChunkEngine:
             Voxels per label in every tessellation element (label 0 not counted).
         raw : the chunk's raw slices with halo, and the index of z0 in it
         """
+        keys = np.ascontiguousarray(keys, dtype=np.float64).reshape(-1, 3)
+        if keys.shape[0] > 3:
+            raise ValueError(f"at most 3 main keys (4 phases), got {keys.shape[0]}")
         prepared = self._prepare(z0, z1)
         n_out = prepared[2]
         ny, nx = self.shape[1:]
@@ -641,7 +644,7 @@ class ChunkEngine:
             *prepared[1:],
             1,
             np.zeros((1, 1, 1), dtype=np.int32),
-            np.ascontiguousarray(keys, dtype=np.float64).reshape(-1, 3),
+            keys,
             np.ascontiguousarray(al_key, dtype=np.float64),
             bool(use_al),
             np.uint64(z0 * ny * nx),

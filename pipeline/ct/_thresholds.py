@@ -82,8 +82,8 @@ class GrayHistogram:
         ``counts[p, s]`` voxels with primary level ``p`` and secondary bin ``s``. Counts may
         be fractional (expected counts after a hash split).
     levels_per_8bit : float
-        Primary levels per 8-bit gray level (1 for 8-bit data, 256 for 16-bit data, 16 for
-        the 1/16-gray-level quantisation of smoothed data); used for the equivalent 8-bit
+        Primary levels per 8-bit gray level (1 for 8-bit data, 256 for 16-bit data, 4 for
+        the 1/4-gray-level quantisation of smoothed data); used for the equivalent 8-bit
         ranges.
     """
 
