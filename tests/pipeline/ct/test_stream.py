@@ -145,3 +145,25 @@ def test_dask_local_cluster_gives_identical_results(tall, tmp_path):
     assert np.array_equal(local.counts, remote.counts)
     assert local.tessellation.identical(remote.tessellation)
     assert np.array_equal(local.axial_labels, remote.axial_labels)
+
+
+def test_slab_reader_prefetch_gives_the_requested_slices(tall):
+    from pipeline.ct._stream import SlabReader
+
+    stack = tall[0]
+    whole = stack[0 : stack.shape[0]]
+    reader = SlabReader(stack, 40, stack.dtype)
+    try:
+        # In order with read-ahead, then a jump the read-ahead did not predict, then a
+        # slab inside the buffer that is being filled in the background.
+        for z0, z1, ahead in [
+            (0, 36, (28, 68)),
+            (28, 68, (60, 80)),
+            (10, 20, (60, 80)),
+            (60, 80, None),
+            (0, 40, (40, 80)),
+            (40, 80, None),
+        ]:
+            assert np.array_equal(reader.read(z0, z1, ahead=ahead), whole[z0:z1])
+    finally:
+        reader.close()
