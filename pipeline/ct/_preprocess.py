@@ -104,7 +104,12 @@ def _ring_sums(plane, rho, n):
 
 
 def ring_signal(
-    sums: np.ndarray, n_slices: int, rho: np.ndarray, settings: PreprocessSettings
+    sums: np.ndarray,
+    n_slices: int,
+    rho: np.ndarray,
+    settings: PreprocessSettings,
+    *,
+    rho_counts: np.ndarray | None = None,
 ) -> np.ndarray:
     r"""Ring artifact signal :math:`s(\rho)` from the angular-mean profile of a slice group.
 
@@ -114,6 +119,9 @@ def ring_signal(
         :func:`ring_profile_sums` added over ``n_slices`` slices.
     rho : (Y, X) int32 ndarray
         Pixel distance from the rotation axis (:func:`rotation_radius`).
+    rho_counts : (n_rho,) ndarray, optional
+        Pixels per radius bin, ``np.bincount(rho.ravel())`` (pass it when calling for
+        many groups: counting a full slice takes as long as the rest).
 
     Notes
     -----
@@ -125,7 +133,9 @@ def ring_signal(
     :math:`g \leftarrow g - s(\rho)` is the stripe filter mapped back to the slice. The
     signal is set to zero within ``ring_min_radius_vox`` of the axis.
     """
-    counts = np.bincount(rho.ravel(), minlength=sums.size).astype(np.float64) * n_slices
+    if rho_counts is None:
+        rho_counts = np.bincount(rho.ravel(), minlength=sums.size)
+    counts = rho_counts.astype(np.float64) * n_slices
     filled = counts > 0
     with np.errstate(invalid="ignore", divide="ignore"):
         profile = np.where(filled, sums / counts, 0.0)

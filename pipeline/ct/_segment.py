@@ -189,6 +189,7 @@ def survey_scan(
     areas = np.zeros(nz, dtype=np.int64)
     centroids = np.full((nz, 2), np.nan)
     border = 0
+    rho_counts = np.bincount(rho.ravel(), minlength=n_rho)
     reader = SlabReader(stack, min(CHUNK, nz), dtype)
     try:
         with ThreadPoolExecutor(numba.get_num_threads()) as pool:
@@ -210,7 +211,9 @@ def survey_scan(
                         centroids[z] = (cy, cx)
                         border += edge
                 if settings.ring_removal:
-                    ring_signals[g] = ring_signal(sums.sum(axis=0), z1 - z0, rho, settings)
+                    ring_signals[g] = ring_signal(
+                        sums.sum(axis=0), z1 - z0, rho, settings, rho_counts=rho_counts
+                    )
     finally:
         reader.close()
     if not areas.any():
