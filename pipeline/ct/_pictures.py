@@ -74,7 +74,13 @@ def save_slices_png(
     plt = _figure()
     from matplotlib.patches import Patch
 
-    fig, axes = plt.subplots(1, len(images), figsize=(4.2 * len(images), 4.6), squeeze=False)
+    # Panels 4.2 in wide, as tall as the images (a central section is wide and flat), and
+    # room below for the axis label and a legend of 4 phases (2 rows under one panel).
+    aspect = max(image.shape[0] / image.shape[1] for image in images)
+    legend_rows = 1 if len(images) > 1 else 2
+    bottom_in, top_in = 0.55 + 0.3 * legend_rows, 0.75
+    height = 4.2 * aspect + bottom_in + top_in
+    fig, axes = plt.subplots(1, len(images), figsize=(4.2 * len(images), height), squeeze=False)
     for ax, image, title in zip(axes[0], images, titles, strict=True):
         h, w = image.shape
         ax.imshow(
@@ -88,10 +94,10 @@ def save_slices_png(
         Patch(facecolor=PHASE_COLOURS[k] / 255, edgecolor="0.5", label=phase)
         for k, phase in enumerate(PHASES, start=1)
     ]
-    fig.legend(handles=handles, loc="lower center", ncol=4, frameon=False)
+    fig.legend(handles=handles, loc="lower center", ncol=4 // legend_rows, frameon=False)
     if suptitle:
         fig.suptitle(suptitle)
-    fig.tight_layout(rect=(0, 0.07, 1, 0.95))
+    fig.tight_layout(rect=(0, (0.3 * legend_rows + 0.05) / height, 1, 1 - 0.35 / height))
     _save(fig, path)
 
 
