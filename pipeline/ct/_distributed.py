@@ -26,13 +26,18 @@ import numpy as np
 from pipeline._errors import InputError
 
 
+# Scattered with random keys (``hash=False``): the engines of two passes over one scan
+# pickle alike, so content-hashed keys collided, and releasing the first pass's data
+# could lose the second's ("failed to acquire keys", lost dependencies; 1 run in 3).
+
+
 def _histogram_task(engine, z0: int, z1: int) -> np.ndarray:
     return engine.histogram(z0, z1)
 
 
 def histogram_on_cluster(client, engine, chunks) -> np.ndarray:
     """Sum of the chunk histograms computed by the cluster's workers."""
-    remote = client.scatter(engine, broadcast=True)
+    remote = client.scatter(engine, broadcast=True, hash=False)
     futures = [client.submit(_histogram_task, remote, z0, z1, pure=False) for z0, z1 in chunks]
     total = None
     for future in futures:
@@ -57,7 +62,7 @@ def labels_on_cluster(client, engine, chunks, keys, al_key, use_al, geometry, wr
 
     if writer is not None and not isinstance(writer, ZarrLabelWriter):
         raise InputError("labels on a dask cluster must be written to a .zarr folder")
-    remote = client.scatter([engine, geometry, writer, pictures], broadcast=True)
+    remote = client.scatter([engine, geometry, writer, pictures], broadcast=True, hash=False)
     futures = [
         client.submit(
             _labels_task, remote[0], z0, z1, keys, al_key, use_al, *remote[1:], pure=False
