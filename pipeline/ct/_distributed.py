@@ -25,7 +25,6 @@ import numpy as np
 
 from pipeline._errors import InputError
 
-
 # Scattered with random keys (``hash=False``): the engines of two passes over one scan
 # pickle alike, so content-hashed keys collided, and releasing the first pass's data
 # could lose the second's ("failed to acquire keys", lost dependencies; 1 run in 3).
