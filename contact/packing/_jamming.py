@@ -162,8 +162,8 @@ def _overlap_forces(x, R, die_radius, height, i, j, F, local):
 
     ``local`` is a (:data:`_PAIR_BLOCKS`, N, 3) scratch array: each block of the pair list
     accumulates there, then every particle adds its blocks and its wall forces.  (The same
-    two loops are written out in :func:`_fire`: numba's cache cannot hold a parallel
-    function called from another compiled function.)
+    two loops are written out in :func:`_fire` and :func:`_lbfgs`: numba's cache cannot
+    hold a parallel function called from another compiled function.)
 
     Returns
     -------

@@ -195,7 +195,7 @@ def fused_chunk(
     :func:`pipeline.ct._segment.scan_thresholds`), ties broken by the voxel's global
     index hash.
     """
-    nzr, ny, nx = raw.shape
+    ny, nx = raw.shape[1:]
     r = (w.size - 1) // 2
     top_p = np.float32(N_PRIMARY - 1)
     n_bands = (ny + _BAND - 1) // _BAND
