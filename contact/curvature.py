@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "contact_energy",
     "contact_force",
     "contact_radius",
     "corrected_contact",
@@ -148,6 +149,45 @@ def contact_force(a: ArrayLike, coeffs: ArrayLike, E_star: ArrayLike) -> NDArray
     a = np.asarray(a, dtype=float)[..., None]
     terms = k * coeffs * a ** (2 * k + 1) / ((2 * k - 1) * (2 * k + 1))
     return 4.0 * np.asarray(E_star) * np.sum(terms, axis=-1)
+
+
+def contact_energy(a: ArrayLike, coeffs: ArrayLike, E_star: ArrayLike) -> NDArray:
+    r"""Elastic energy stored in a contact of the *n*-term law, :math:`\int P\,\mathrm{d}\gamma`.
+
+    Parameters
+    ----------
+    a : float or (...) ndarray
+        Contact radius, mm.
+    coeffs : (..., n) ndarray
+        Curvature sums.
+    E_star : float or (...) ndarray
+        Effective modulus, MPa.
+
+    Returns
+    -------
+    W : (...) ndarray
+        N mm; :math:`\mathrm{d}W/\mathrm{d}(\gamma+\gamma_\mathrm{NL}) = P` (Eqs 2.25-2.35).
+
+    Notes
+    -----
+    With :math:`\gamma(a) = \sum_m \mathbb{A}_m a^{2m}/(2m-1)` and *P(a)* of
+    :func:`contact_force`, :math:`W = \int_0^a P(b)\,\gamma'(b)\,\mathrm{d}b`:
+
+    .. math:: W = 4E^*\sum_{k,m=1}^{n}
+              \frac{2km\,\mathbb{A}_k\mathbb{A}_m\,a^{2k+2m+1}}
+                   {(2k-1)(2k+1)(2m-1)(2k+2m+1)}
+
+    which for one term is the Hertz energy :math:`\tfrac25 P\gamma`.
+    """
+    coeffs = np.asarray(coeffs, dtype=float)
+    n = coeffs.shape[-1]
+    a = np.asarray(a, dtype=float)
+    W = np.zeros(np.broadcast_shapes(a.shape, coeffs.shape[:-1]))
+    for k in range(1, n + 1):
+        for m in range(1, n + 1):
+            weight = 2.0 * k * m / ((2 * k - 1) * (2 * k + 1) * (2 * m - 1) * (2 * k + 2 * m + 1))
+            W = W + weight * coeffs[..., k - 1] * coeffs[..., m - 1] * a ** (2 * k + 2 * m + 1)
+    return 4.0 * np.asarray(E_star) * W
 
 
 def pressure(r: ArrayLike, a: ArrayLike, coeffs: ArrayLike, E_star: ArrayLike) -> NDArray:

@@ -77,9 +77,21 @@ class Contacts:
 
     @property
     def key(self) -> NDArray:
-        """Integer identifying each contact across re-detections."""
-        other = np.where(self.j >= 0, self.j, -1 - self.wall)
-        return self.i.astype(np.int64) * (1 << 32) + (other.astype(np.int64) + (1 << 31))
+        """Integer identifying each contact across re-detections (:func:`contact_key`)."""
+        return contact_key(self.i, np.where(self.j >= 0, self.j, -1 - self.wall))
+
+
+def contact_key(i: NDArray, other: NDArray) -> NDArray:
+    """Key of the contact of particle ``i`` with particle ``other`` or wall ``-1 - other``."""
+    return np.asarray(i, np.int64) * (1 << 32) + (np.asarray(other, np.int64) + (1 << 31))
+
+
+def lookup(keys: NDArray, values: NDArray, wanted: NDArray) -> NDArray:
+    """``values`` at ``wanted`` keys, given ``keys`` sorted; 0 for keys not present."""
+    if keys.size == 0:
+        return np.zeros(np.shape(wanted))
+    pos = np.clip(np.searchsorted(keys, wanted), 0, keys.size - 1)
+    return np.where(keys[pos] == wanted, values[pos], 0.0)
 
 
 def _pairs(spheres: Spheres, margin: float) -> tuple[NDArray, NDArray]:

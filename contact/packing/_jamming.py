@@ -74,9 +74,9 @@ see into)."""
 
 
 @numba.njit(cache=True)
-def _pair_block(x, R, i, j, lo, hi, L, stats):
+def _pair_block(x, R, i, j, ps, lo, hi, L, stats):
     """Forces of pairs ``lo`` … ``hi − 1`` into ``L`` (zeroed first); U, Σf, count, worst
-    overlap into ``stats``."""
+    overlap into ``stats``.  ``ps[m]`` shifts the overlap of pair *m* (see :func:`relax`)."""
     R_min = np.min(R)
     L[:] = 0.0
     U, total, count, worst = 0.0, 0.0, 0.0, 0.0
@@ -86,11 +86,12 @@ def _pair_block(x, R, i, j, lo, hi, L, stats):
         d1 = x[b, 1] - x[a, 1]
         d2 = x[b, 2] - x[a, 2]
         sum_r = R[a] + R[b]
+        reach = sum_r + ps[m]
         d2s = d0 * d0 + d1 * d1 + d2 * d2
-        if d2s >= sum_r * sum_r or d2s == 0.0:
+        if reach <= 0.0 or d2s >= reach * reach or d2s == 0.0:
             continue
         dist = np.sqrt(d2s)
-        xi = sum_r - dist
+        xi = reach - dist
         f, u = _hertz(xi, R[a] * R[b] / sum_r, R_min)
         U += u
         total += f
@@ -107,8 +108,10 @@ def _pair_block(x, R, i, j, lo, hi, L, stats):
 
 
 @numba.njit(cache=True)
-def _particle_block(x, R, die_radius, height, lo, hi, local, F, stats):
-    """Sum the pair blocks and add the wall forces of particles ``lo`` … ``hi − 1``."""
+def _particle_block(x, R, die_radius, height, ws, lo, hi, local, F, stats):
+    """Sum the pair blocks and add the wall forces of particles ``lo`` … ``hi − 1``.
+
+    ``ws[k]`` shifts the overlaps of particle *k* with the die, the bottom and the top punch."""
     R_min = np.min(R)
     U, total, count, worst = 0.0, 0.0, 0.0, 0.0
     for k in range(lo, hi):
@@ -119,7 +122,7 @@ def _particle_block(x, R, die_radius, height, lo, hi, local, F, stats):
             f2 += local[t, k, 2]
         # a rigid wall is twice as stiff as the contact of two equal spheres (E* of Eq. 2.27)
         r = np.hypot(x[k, 0], x[k, 1])
-        xi = R[k] + r - die_radius
+        xi = R[k] + r - die_radius + ws[k, 0]
         if xi > 0.0 and r > 0.0:
             f, u = _hertz(xi, R[k], R_min)
             U += 2.0 * u
@@ -128,7 +131,7 @@ def _particle_block(x, R, die_radius, height, lo, hi, local, F, stats):
             worst = max(worst, xi)
             f0 -= 2.0 * f * x[k, 0] / r
             f1 -= 2.0 * f * x[k, 1] / r
-        xi = R[k] - x[k, 2]
+        xi = R[k] - x[k, 2] + ws[k, 1]
         if xi > 0.0:
             f, u = _hertz(xi, R[k], R_min)
             U += 2.0 * u
@@ -136,7 +139,7 @@ def _particle_block(x, R, die_radius, height, lo, hi, local, F, stats):
             count += 1.0
             worst = max(worst, xi)
             f2 += 2.0 * f
-        xi = x[k, 2] + R[k] - height
+        xi = x[k, 2] + R[k] - height + ws[k, 2]
         if xi > 0.0:
             f, u = _hertz(xi, R[k], R_min)
             U += 2.0 * u
@@ -157,7 +160,7 @@ def _summary(stats):
 
 
 @numba.njit(cache=True, parallel=_NO_FUSION)
-def _overlap_forces(x, R, die_radius, height, i, j, F, local):
+def _overlap_forces(x, R, die_radius, height, i, j, ps, ws, F, local):
     """Overlap forces into ``F`` (minus the gradient of *U*), in parallel.
 
     ``local`` is a (:data:`_PAIR_BLOCKS`, N, 3) scratch array: each block of the pair list
@@ -176,22 +179,24 @@ def _overlap_forces(x, R, die_radius, height, i, j, F, local):
     N, M, n = x.shape[0], i.shape[0], local.shape[0]
     stats = np.zeros((2 * n, 4))
     for b in numba.prange(n):
-        _pair_block(x, R, i, j, b * M // n, (b + 1) * M // n, local[b], stats[b])
+        _pair_block(x, R, i, j, ps, b * M // n, (b + 1) * M // n, local[b], stats[b])
     for b in numba.prange(n):
         _particle_block(
-            x, R, die_radius, height, b * N // n, (b + 1) * N // n, local, F, stats[n + b]
+            x, R, die_radius, height, ws, b * N // n, (b + 1) * N // n, local, F, stats[n + b]
         )
     return _summary(stats)
 
 
-def _forces(x, R, die_radius, height, i, j, F) -> float:
+def _forces(x, R, die_radius, height, i, j, F, ps=None, ws=None) -> float:
     """Overlap forces into ``F`` (minus the gradient of *U*); returns *U*."""
     local = np.empty((_PAIR_BLOCKS, x.shape[0], 3))
-    return _overlap_forces(x, R, die_radius, height, i, j, F, local)[0]
+    ps = np.zeros(i.shape[0]) if ps is None else ps
+    ws = np.zeros((x.shape[0], 3)) if ws is None else ws
+    return _overlap_forces(x, R, die_radius, height, i, j, ps, ws, F, local)[0]
 
 
 @numba.njit(cache=True)
-def _stiffness(x, R, die_radius, height, i, j, k):
+def _stiffness(x, R, die_radius, height, i, j, ps, ws, k):
     r"""Summed normal stiffness of the closed contacts of every particle into ``k``.
 
     The normal stiffness of a contact is :math:`\mathrm{d}f/\mathrm{d}\xi =
@@ -204,7 +209,8 @@ def _stiffness(x, R, die_radius, height, i, j, k):
     for a in range(N):
         k[a] = 0.0
         r = np.hypot(x[a, 0], x[a, 1])
-        for xi in (R[a] + r - die_radius, R[a] - x[a, 2], x[a, 2] + R[a] - height):
+        for w, xi in enumerate((R[a] + r - die_radius, R[a] - x[a, 2], x[a, 2] + R[a] - height)):
+            xi += ws[a, w]
             if xi > 0.0:
                 k[a] += 3.0 * np.sqrt(R[a] / R_min) * np.sqrt(xi / R_min)
     for m in range(i.shape[0]):
@@ -213,7 +219,7 @@ def _stiffness(x, R, die_radius, height, i, j, k):
         d1 = x[b, 1] - x[a, 1]
         d2 = x[b, 2] - x[a, 2]
         dist = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        xi = R[a] + R[b] - dist
+        xi = R[a] + R[b] - dist + ps[m]
         if xi > 0.0:
             w = np.sqrt(R[a] * R[b] / (R[a] + R[b]) / R_min)
             q = xi / R_min
@@ -281,6 +287,8 @@ def _fire(
     height,
     i,
     j,
+    ps,
+    ws,
     f_tol,
     max_move,
     max_steps,
@@ -321,16 +329,16 @@ def _fire(
     for step in range(max_steps):
         state[0], state[1], state[2] = dt, alpha, n_pos
         if step % 64 == 0:
-            _stiffness(x, R, die_radius, height, i, j, k)
+            _stiffness(x, R, die_radius, height, i, j, ps, ws, k)
             bound = 2.0 * np.max(k)
             if bound > 0.0:
                 dt_max = dt_scale / np.sqrt(bound)
                 dt = min(dt, dt_max)
         for b in numba.prange(n):
-            _pair_block(x, R, i, j, b * M // n, (b + 1) * M // n, local[b], stats[b])
+            _pair_block(x, R, i, j, ps, b * M // n, (b + 1) * M // n, local[b], stats[b])
         for b in numba.prange(n):
             _particle_block(
-                x, R, die_radius, height, b * N // n, (b + 1) * N // n, local, F, stats[n + b]
+                x, R, die_radius, height, ws, b * N // n, (b + 1) * N // n, local, F, stats[n + b]
             )
         _, mean_f, worst = _summary(stats)
         for b in numba.prange(n):
@@ -480,7 +488,23 @@ def _largest(F):
 
 @numba.njit(cache=True, parallel=_NO_FUSION)
 def _lbfgs(
-    x, S, Y, rho, memory, R, die_radius, height, i, j, f_tol, max_move, max_steps, rel_tol, zero
+    x,
+    S,
+    Y,
+    rho,
+    memory,
+    R,
+    die_radius,
+    height,
+    i,
+    j,
+    ps,
+    ws,
+    f_tol,
+    max_move,
+    max_steps,
+    rel_tol,
+    zero,
 ):
     """L-BFGS minimisation of *U* in place, with a backtracking (Armijo) line search.
 
@@ -513,10 +537,10 @@ def _lbfgs(
     first = True
     for evaluation in range(max_steps):
         for b in numba.prange(n):
-            _pair_block(x, R, i, j, b * M // n, (b + 1) * M // n, local[b], stats[b])
+            _pair_block(x, R, i, j, ps, b * M // n, (b + 1) * M // n, local[b], stats[b])
         for b in numba.prange(n):
             _particle_block(
-                x, R, die_radius, height, b * N // n, (b + 1) * N // n, local, F, stats[n + b]
+                x, R, die_radius, height, ws, b * N // n, (b + 1) * N // n, local, F, stats[n + b]
             )
         U, mean_f, worst = _summary(stats)
         if not first:
@@ -583,6 +607,7 @@ def relax(
     zero: float = -1.0,
     method: str = "fire",
     memory: int = 5,
+    shift=None,
 ) -> tuple[NDArray, float]:
     """Minimise the overlap energy *U* from ``x`` (FIRE or L-BFGS over a Verlet list).
 
@@ -607,6 +632,11 @@ def relax(
         FIRE (:func:`_fire`) or L-BFGS (:func:`_lbfgs`).
     memory : int
         Curvature pairs kept by L-BFGS.
+    shift : callable, optional
+        ``shift(i, j) -> (ps, ws)``: overlaps added to those of the candidate pairs ``i``,
+        ``j`` ((M,), mm) and of every particle with the die, the bottom and the top punch
+        ((N, 3), mm), called at every rebuild of the Verlet list.  The nonlocal solver holds
+        the nonlocal displacements (Eq. 2.17) fixed this way (:mod:`._solver`).
 
     Returns
     -------
@@ -629,6 +659,10 @@ def relax(
     minimise = _lbfgs if method == "lbfgs" else _fire
     while done < max_steps:
         i, j = _candidates(x, R, skin)
+        if shift is None:
+            ps, ws = np.zeros(i.shape[0]), np.zeros((x.shape[0], 3))
+        else:
+            ps, ws = (np.ascontiguousarray(a, dtype=float) for a in shift(i, j))
         steps, converged = minimise(
             x,
             *carried,
@@ -637,6 +671,8 @@ def relax(
             float(height),
             i,
             j,
+            ps,
+            ws,
             f_tol,
             0.5 * skin,
             max_steps - done,

@@ -28,6 +28,10 @@ DIRECT_MAX = 6000
 """Largest number of unknowns solved by sparse LU."""
 
 
+LU_REBUILD_AFTER = 8
+"""CG iterations after which a factorisation used as preconditioner is computed afresh."""
+
+
 class LinearSolver:
     """Solver of :math:`\\mathbf{A}\\,\\mathbf{u} = \\mathbf{b}` with a reusable preconditioner.
 
@@ -53,6 +57,7 @@ class LinearSolver:
         self.rtol = rtol
         self.rebuild_after = rebuild_after
         self.hierarchy = None
+        self.factor = None
         self.stale = True
         self.cg_iterations: list[int] = []
         self.setups = 0
@@ -102,25 +107,32 @@ class LinearSolver:
     def preconditioner(self, M: sp.spmatrix):
         """Callable :math:`\\mathbf{r} \\mapsto \\mathbf{M}^{-1}\\mathbf{r}` of an SPD matrix.
 
-        Sparse LU up to ``direct_max`` unknowns (exact), otherwise one V-cycle of the
-        smoothed-aggregation hierarchy, which is kept for later calls until
-        :meth:`report` marks it stale.  ``None`` if the factorisation fails.
+        Sparse LU up to ``direct_max`` unknowns (exact when fresh), otherwise one V-cycle of
+        the smoothed-aggregation hierarchy; either is kept for later calls until :meth:`report`
+        marks it stale (the stiffness changes little between Newton iterations: at N = 1000
+        the factorisations took half the time of a nonlocal step).  ``None`` if the
+        factorisation fails.
         """
         if M.shape[0] <= self.direct_max:
-            try:
-                lu = splu(M.tocsc())
-            except RuntimeError:
-                return None
-            return lu.solve
+            if self.stale or self.factor is None or self.factor.shape != M.shape:
+                try:
+                    self.factor = splu(M.tocsc())
+                except RuntimeError:
+                    return None
+                self.stale = False
+            return self.factor.solve
         M = M.tocsr()
         if self.stale or self.hierarchy is None or self.hierarchy.levels[0].A.shape != M.shape:
             self._setup(M)
         return self.hierarchy.aspreconditioner(cycle="V").matvec
 
     def report(self, iterations: int) -> None:
-        """Record the Krylov iterations of a preconditioned solve; too many rebuild the AMG."""
+        """Record the Krylov iterations of a preconditioned solve; too many rebuild the
+        preconditioner (more than ``rebuild_after`` for multigrid, :data:`LU_REBUILD_AFTER` for
+        a factorisation, whose fresh solves take one or two)."""
         self.cg_iterations.append(int(iterations))
-        self.stale = self.stale or iterations > self.rebuild_after
+        limit = LU_REBUILD_AFTER if self.hierarchy is None else self.rebuild_after
+        self.stale = self.stale or iterations > limit
 
     def _setup(self, A: sp.csr_matrix) -> None:
         n = A.shape[0]

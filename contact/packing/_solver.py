@@ -10,19 +10,24 @@ law of every contact:
           + \sum_{o} \frac{P_o}{n^\mathrm{NL}(\theta_{co}(\mathbf{x}))}\Big) = 0
 
 (for Hertz :math:`P_c = P_1(\gamma_c)` is substituted and only :math:`\mathbf{r}` remains).
-For Hertz (one curvature term) the force balance is the stationarity of the elastic energy
-:math:`U = \sum_c \tfrac25 P_c\gamma_c`; a step in a die of spheres of one material is first
-relaxed by FIRE on that energy (:func:`_fire_predictor`, the rearrangements of the step), then
-minimised by a trust-region Newton method with the consistent, indefinite Hessian (normal
-stiffness plus the geometric term of every contact) and Steihaug-Toint CG (:mod:`._trust`,
-:func:`_minimise_energy`).  The nonlocal law (and Hertz with curvature terms) is solved by
-Newton's method with the analytic sparse Jacobian, a sparse LU solve, a trust region on the
-particle displacements and a backtracking line search on :math:`\|\mathbf{r}\|_2`.
-A nonlocal step starts from the Hertz equilibrium of the same walls, with
-:math:`P_c = P_n(\gamma_c)` there (or the previous step's force where larger): the
-rearrangements of a packing happen in the Hertz solve, whose merit is the elastic energy, and
-the coupled nonlocal Newton iteration only adds the force redistribution through
-:math:`\gamma_\mathrm{NL}`, which it resolves in about ten iterations.
+For Hertz the force balance is the stationarity of the elastic energy
+:math:`U = \sum_c \tfrac25 P_c\gamma_c` (with curvature terms, :math:`\sum_c W_c`); a step
+in a die of spheres of one material is first relaxed by FIRE on that energy
+(:func:`_fire_predictor`, the rearrangements of the step), then minimised by a trust-region
+Newton method with the consistent, indefinite Hessian (normal stiffness plus the geometric term
+of every contact) and Steihaug-Toint CG (:mod:`._trust`, :func:`_minimise_energy`).
+A nonlocal step is a fixed point of such conservative problems
+(:func:`_nonlocal_fixed_point`): with the nonlocal displacements :math:`\gamma_\mathrm{NL}`
+held fixed, the force balance is the stationarity of :math:`\sum_c W_c(\gamma_c +
+\gamma_{\mathrm{NL},c})` (:func:`contact.curvature.contact_energy`), solved as a Hertz step;
+:math:`\gamma_\mathrm{NL}` is then updated from the forces, with Anderson acceleration,
+until the contact law holds as well.  Every linear solve is then symmetric positive definite
+(sparse LU for small systems, multigrid-preconditioned CG at scale), whereas the coupled
+Jacobian in positions and forces is not symmetric and needed a sparse LU whose fill-in grows
+like :math:`N^2`.  That coupled Newton iteration (analytic sparse Jacobian, sparse LU, a
+trust region on the particle displacements and a backtracking line search on
+:math:`\|\mathbf{r}\|_2`) remains as the fallback of small nonlocal systems whose fixed point
+does not converge.  Hertz with curvature terms is conservative too and is minimised directly.
 
 Rattlers and floppy modes (particles without contacts, or frictionless directions without
 stiffness) make the Jacobian singular.  The rows of a rattler (a particle without a closed
@@ -44,13 +49,17 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from contact.curvature import contact_energy
+
 from ._contacts import (
     CYLINDER,
     PAIR,
     Contacts,
     compliance_and_slope,
+    contact_key,
     detect_contacts,
     evaluate_law,
+    lookup,
     triplets,
 )
 from ._jamming import relax
@@ -231,6 +240,19 @@ class _System:
         self.N = len(spheres)
         self.pairs = None
         self.anchor = None
+        self.shift: tuple[NDArray, NDArray] | None = None
+
+    def set_shift(self, contacts: Contacts, shift: NDArray) -> None:
+        """Hold the approaches of ``contacts`` shifted by ``shift`` (mm), keyed by contact."""
+        keys = contacts.key
+        order = np.argsort(keys)
+        self.shift = (keys[order], np.asarray(shift, dtype=float)[order])
+
+    def shift_on(self, contacts: Contacts) -> NDArray:
+        """The held shift on ``contacts`` (0 for contacts it does not know, or without one)."""
+        if self.shift is None:
+            return np.zeros(len(contacts))
+        return lookup(*self.shift, contacts.key)
 
     def contacts(self, x: NDArray) -> Contacts:
         moved = np.inf if self.anchor is None else np.max(np.abs(x - self.anchor), initial=0.0)
@@ -258,9 +280,16 @@ class _System:
         """
         N3 = 3 * self.N
         if not self.law.nonlocal_:
-            a, Pn, k = evaluate_law(contacts.gamma, contacts)
+            gamma_eff = contacts.gamma
+            if self.shift is not None:
+                gamma_eff = gamma_eff + self.shift_on(contacts)
+            a, Pn, k = evaluate_law(gamma_eff, contacts)
             r, (rows, cols, vals), _ = _force_balance(contacts, Pn, k, self.N, geometric)
-            out = {"r": r, "r_law": None, "P": Pn, "a": a, "gamma_eff": contacts.gamma}
+            if self.law.terms == 1:
+                U = 0.4 * np.sum(Pn * np.maximum(gamma_eff, 0.0))
+            else:
+                U = np.sum(contact_energy(a, contacts.coeffs, contacts.E_star))
+            out = {"r": r, "r_law": None, "P": Pn, "a": a, "gamma_eff": gamma_eff, "U": float(U)}
             if jacobian:
                 J = sp.coo_matrix((vals, (rows, cols)), shape=(N3, N3)).tocsc()
                 out["J"] = J
@@ -315,13 +344,6 @@ class _System:
         ).tocsc()
         out["J"] = J
         return out
-
-
-def _merit(out: dict, contacts: Contacts, energy: bool) -> float:
-    r"""Elastic energy :math:`\sum \tfrac25 P\gamma` (Hertz) or the residual norm."""
-    if energy:
-        return float(0.4 * np.sum(out["P"] * np.maximum(contacts.gamma, 0.0)))
-    return float(np.linalg.norm(out["r"]))
 
 
 def _carry_forces(previous: Contacts | None, P_previous: NDArray | None, contacts: Contacts):
@@ -404,37 +426,14 @@ def solve_step(
     N3 = 3 * len(spheres)
     x = spheres.position.copy()
     P = None
-    if law.nonlocal_:
-        # the Hertz equilibrium of this step carries the rearrangements of the packing (an
-        # energy minimum, found robustly); the nonlocal iteration then starts from it
-        hertz = solve_step(
-            spheres,
-            walls,
-            ContactLaw("hertz"),
-            tol=tol,
-            max_iter=max_iter,
-            previous=previous,
-            trust_radius=trust_radius,
-            margin=margin,
-            regularisation=regularisation,
-            linear_solver=solver,
-        )
-        if hertz.unloaded:
-            return hertz
-        x = hertz.position.copy()
-        system.pairs, system.anchor = hertz.pairs, hertz.anchor
     contacts = system.contacts(x)
-    if law.nonlocal_:
-        P = evaluate_law(contacts.gamma, contacts)[1]
-        if previous is not None:
-            # forces of the previous step where they are larger (gamma_NL < 0 is rare)
-            P = np.maximum(P, _carry_forces(previous.contacts, previous.force, contacts))
     # Hertz is the gradient of the elastic energy; its decrease is the merit of the line search
     # (Armijo on -r.step), otherwise the norm of the residual.
-    energy = (not law.nonlocal_) and law.terms == 1
-    if energy and not _unloaded(contacts, R_min):
-        x, contacts = _fire_predictor(system, x, contacts, tol)
+    energy = not law.nonlocal_
+    coupled = False
     if energy:
+        if not _unloaded(contacts, R_min):
+            x, contacts = _fire_predictor(system, x, contacts, tol)
         x, contacts, out, res, iterations, unloaded = _minimise_energy(
             system,
             x,
@@ -446,49 +445,44 @@ def solve_step(
             R_min=R_min,
             regularisation=regularisation,
         )
-    else:
-        out = system.evaluate(x, P, contacts, True)
-        res = relative_residual(out["r"][:N3], out["r_law"], out["P"])
-        iterations = 0
-        unloaded = _unloaded(contacts, R_min)
+    elif law.nonlocal_:
+        x, contacts, out, res, iterations, unloaded = _nonlocal_fixed_point(
+            system,
+            x,
+            contacts,
+            previous,
+            solver,
+            tol=tol,
+            max_iter=max_iter,
+            longest_move=rho_max,
+            R_min=R_min,
+            regularisation=regularisation,
+        )
+        # the coupled Newton iteration (sparse LU) is the fallback of small systems only
+        coupled = res > tol and not unloaded and N3 + len(contacts) <= COUPLED_NEWTON_MAX
+        if coupled:
+            P = out["P"]
+            out = system.evaluate(x, P, contacts, True)
     lam = regularisation
     best, best_iteration = res, iterations
-    while not energy and res > tol and iterations < max_iter and not unloaded:
+    while coupled and res > tol and iterations < max_iter and not unloaded:
         if res < 0.5 * best:
             best, best_iteration = res, iterations
         elif iterations - best_iteration >= STAGNATION:
             break  # no progress: a shorter load step (cut-back) is cheaper than more iterations
         iterations += 1
-        merit = _merit(out, contacts, energy)
         norm = np.linalg.norm(out["r"])
         accepted = False
-        # Hertz: the positive semi-definite material stiffness (a descent direction of the
-        # energy) and, once the energy decrease is below round-off, the residual norm as the
-        # merit; nonlocal: full Newton, then the material stiffness
-        if energy:
-            tries = ((False, True), (False, False))
-            if N3 <= solver.direct_max:
-                tries += ((True, False),)
-        else:
-            tries = ((True, False), (False, False))
-        rattler = _rattlers(contacts, out["k"], len(spheres)) if energy else None
-        for geometric, by_energy in tries:
+        # full Newton, then without the geometric terms (the material stiffness)
+        for geometric in (True, False):
             J = out["J"] if geometric else system.evaluate(x, P, contacts, True, False)["J"]
             active = out["k"][out["k"] > 0]
             k_mean = active.mean() if active.size else float(work.E.mean() * R_min)
             shift = np.r_[np.full(N3, lam * k_mean), np.zeros(J.shape[0] - N3)]
-            if rattler is not None:
-                # a particle without a closed contact has no stiffness and no residual: its
-                # rows are replaced by the identity (times a stiffness), so it stays put
-                shift[:N3] = np.where(np.repeat(rattler, 3), k_mean, shift[:N3])
             A = (-J + sp.diags(shift, format="csc")).tocsc()
-            step = solver.solve(A, out["r"], symmetric=energy and not geometric)
+            step = solver.solve(A, out["r"], symmetric=False)
             if step is None:
                 continue
-            if rattler is not None:
-                step[:N3][np.repeat(rattler, 3)] = 0.0
-            if by_energy and float(out["r"] @ step[:N3]) <= 0.0:
-                continue  # not a descent direction of the energy
             longest = np.max(np.linalg.norm(step[:N3].reshape(-1, 3), axis=1), initial=0.0)
             if longest > rho:
                 step = step * (rho / longest)
@@ -500,11 +494,7 @@ def solve_step(
                 if law.nonlocal_:
                     P_try = _carry_forces(contacts, P + alpha * step[N3:], c_try)
                 trial = system.evaluate(x_try, P_try, c_try, False)
-                norm_down = np.linalg.norm(trial["r"]) < (1.0 - 1e-4 * alpha) * norm
-                energy_down = energy and _merit(trial, c_try, True) < merit - 1e-4 * alpha * float(
-                    out["r"] @ step[:N3]
-                )
-                if energy_down if by_energy else norm_down:
+                if np.linalg.norm(trial["r"]) < (1.0 - 1e-4 * alpha) * norm:
                     accepted = True
                     break
                 alpha *= 0.5
@@ -592,7 +582,9 @@ def _die_geometry(walls: list) -> tuple[float, float] | None:
     return float(die.radius), float(top.point[2])
 
 
-def _fire_predictor(system: _System, x: NDArray, contacts: Contacts, tol: float):
+def _fire_predictor(
+    system: _System, x: NDArray, contacts: Contacts, tol: float, start_tol: float = FIRE_TOL
+):
     r"""Relax a Hertz step in a die by FIRE before Newton (the rearrangements of the step).
 
     For spheres of one material the jamming energy of :mod:`._jamming` is the Hertz energy of
@@ -604,13 +596,17 @@ def _fire_predictor(system: _System, x: NDArray, contacts: Contacts, tol: float)
     radius (the walls leave the packing unloaded) or after :data:`FIRE_STEPS`, and the
     trust-region Newton method converges from there.  Other walls,
     mixtures or a start already within :data:`FIRE_TOL` are returned unchanged.
+
+    With a held shift of the approaches (the nonlocal fixed point, :func:`_nonlocal_fixed_point`)
+    FIRE minimises the shifted overlaps, the same energy of the one-term law; with curvature
+    terms that is the predictor only, and Newton converges to the *n*-term equilibrium.
     """
     s = system.spheres
     geometry = _die_geometry(system.walls)
     if geometry is None or np.ptp(s.E) != 0.0 or np.ptp(s.nu) != 0.0 or tol >= FIRE_TOL:
         return x, contacts
     out = system.evaluate(x, None, contacts, False)
-    if relative_residual(out["r"], None, out["P"]) <= FIRE_TOL:
+    if relative_residual(out["r"], None, out["P"]) <= start_tol:
         return x, contacts
     R_min = float(s.radius.min())
     y, _ = relax(
@@ -622,8 +618,25 @@ def _fire_predictor(system: _System, x: NDArray, contacts: Contacts, tol: float)
         max_steps=FIRE_STEPS,
         zero=_TOUCH * R_min,
         method=PREDICTOR,
+        shift=None if system.shift is None else _die_shift(system.shift, len(s)),
     )
     return y, system.contacts(y)
+
+
+def _die_shift(shift: tuple[NDArray, NDArray], n: int):
+    """The held shifts as :func:`._jamming.relax` takes them: per candidate pair and per wall.
+
+    The walls are those of :func:`._die.die_walls` (bottom punch 0, top punch 1, die 2);
+    ``relax`` orders them die, bottom, top.
+    """
+    keys, values = shift
+    k = np.arange(n)
+
+    def overlaps(i, j):
+        walls = [lookup(keys, values, contact_key(k, -1 - w)) for w in (2, 0, 1)]
+        return lookup(keys, values, contact_key(i, j)), np.column_stack(walls)
+
+    return overlaps
 
 
 def _minimise_energy(
@@ -697,7 +710,7 @@ def _minimise_energy(
         x_try = x + p.reshape(-1, 3)
         c_try = system.contacts(x_try)
         trial = system.evaluate(x_try, None, c_try, False)
-        U0, U1 = _merit(out, contacts, True), _merit(trial, c_try, True)
+        U0, U1 = out["U"], trial["U"]
         ratio = (U0 - U1) / predicted if predicted > 0.0 else -np.inf
         roundoff = predicted <= 1e-11 * abs(U0)
         accept = ratio > 0.05 or (
@@ -717,6 +730,142 @@ def _minimise_energy(
         elif delta <= 0.0 or not np.isfinite(delta):
             break
     return x, contacts, out, res, iterations, unloaded
+
+
+COUPLED_NEWTON_MAX = 6000
+"""Largest number of unknowns (positions and contact forces) of a nonlocal step for which the
+coupled Newton iteration (sparse LU) follows a fixed-point iteration that did not converge.  At
+N = 1000 (7,100 unknowns) one factorisation took 0.7 s and the iteration stalled at relative
+residuals of 1e-2 to 1e-4 in most load steps."""
+
+FIXED_POINT_ITERATIONS = 40
+"""Outer iterations of the nonlocal fixed point at most."""
+
+FIXED_POINT_STAGNATION = 6
+"""Outer iterations without halving the best residual after which the fixed point gives up."""
+
+FIXED_POINT_FIRE_TOL = 1e-3
+"""Relative residual of the start of a fixed-point iteration above which FIRE relaxes it first
+(the rearrangements that a large change of the nonlocal displacements causes: at N = 1000 the
+Newton iterations alone ran out after 200 iterations)."""
+
+ANDERSON_DEPTH = 5
+"""Previous iterates combined by Anderson acceleration of the nonlocal fixed point."""
+
+
+def _nonlocal_fixed_point(
+    system: _System,
+    x: NDArray,
+    contacts: Contacts,
+    previous: StepResult | None,
+    solver: LinearSolver,
+    *,
+    tol: float,
+    max_iter: int,
+    longest_move: float,
+    R_min: float,
+    regularisation: float,
+):
+    r"""Nonlocal equilibrium as a fixed point of conservative problems in the displacements.
+
+    With the nonlocal displacements :math:`s_c = \sum_o P_o/n^\mathrm{NL}(\theta_{co})`
+    (Eq. 2.17) held fixed, the force balance with :math:`P_c = P_n(\gamma_c(\mathbf{x}) +
+    s_c)` is the stationarity of the energy :math:`\sum_c W_c(\gamma_c + s_c)`
+    (:func:`contact.curvature.contact_energy`, :math:`\mathrm{d}W/\mathrm{d}\gamma = P_n`).
+    That problem is solved like a Hertz step: FIRE on the shifted overlaps for the
+    rearrangements (:func:`_fire_predictor`, when the start is off balance by more than
+    :data:`FIXED_POINT_FIRE_TOL`), then the trust-region Newton method with
+    multigrid-preconditioned CG (:func:`_minimise_energy`), whose cost grows like *N*.  The
+        map :math:`s \mapsto \gamma_\mathrm{NL}(\mathbf{x}(s), \mathbf{P}(s))` is iterated to its
+    fixed point with Anderson acceleration (Walker & Ni
+    2011, depth :data:`ANDERSON_DEPTH`), starting from the previous step's
+    :math:`\gamma_\mathrm{NL}`.  At the fixed point both the force balance and the contact law
+    :math:`g_c = P_c - P_n(\gamma_c + \gamma_{\mathrm{NL},c}) = 0` hold: the converged state
+    is that of the coupled equations.  The inner tolerance follows the outer residual (an
+    inexact fixed point) down to ``tol``.  The iteration gives up after
+    :data:`FIXED_POINT_STAGNATION` iterations without halving its best residual (beyond the
+    limit load of the nonlocal law the map has no fixed point), so that the step is cut back.
+
+    The iteration starts from the positions given (the previous equilibrium, mapped to the new
+    walls), not from the Hertz equilibrium of the step: that would undo, in every step, the
+    contacts that the nonlocal displacements had closed.
+
+    Returns
+    -------
+    x, contacts, out, residual, iterations, unloaded
+        Best state found; ``out`` is the nonlocal evaluation there (forces in balance to the
+        inner tolerance, ``r_law`` the contact-law residual).
+    """
+    N3 = 3 * system.N
+    inner = _System(
+        system.spheres, system.walls, ContactLaw("hertz", system.law.terms), system.margin
+    )
+    inner.pairs, inner.anchor = system.pairs, system.anchor
+    s = np.zeros(len(contacts))
+    if previous is not None and len(previous.contacts):
+        old = previous.contacts
+        order = np.argsort(old.key)
+        s = lookup(old.key[order], (previous.gamma_eff - old.gamma)[order], contacts.key)
+    res = np.inf
+    best, best_res, best_iteration = None, np.inf, 0
+    keys = contacts.key
+    shifts: list[NDArray] = []
+    changes: list[NDArray] = []
+    iterations = 0
+    for outer in range(FIXED_POINT_ITERATIONS):
+        inner.set_shift(contacts, s)
+        if not _unloaded(contacts, R_min):
+            x, contacts = _fire_predictor(inner, x, contacts, tol, FIXED_POINT_FIRE_TOL)
+        inner_tol = 1e-2 * (tol if not np.isfinite(res) else max(tol, res))
+        x, contacts, out, res_x, its, unloaded = _minimise_energy(
+            inner,
+            x,
+            contacts,
+            solver,
+            tol=inner_tol,
+            max_iter=max_iter,
+            longest_move=longest_move,
+            R_min=R_min,
+            regularisation=regularisation,
+        )
+        iterations += its
+        if unloaded:
+            system.pairs, system.anchor = inner.pairs, inner.anchor
+            return x, contacts, out, 0.0, iterations, True
+        if not res_x <= inner_tol:
+            break
+        s_in = inner.shift_on(contacts)
+        full = system.evaluate(x, out["P"], contacts, False)
+        res = relative_residual(full["r"][:N3], full["r_law"], full["P"])
+        if res < best_res:
+            if res < 0.5 * best_res:
+                best_iteration = outer
+            best_res = res
+            best = (x, contacts, full, res, iterations, False)
+        if res <= tol or outer - best_iteration >= FIXED_POINT_STAGNATION:
+            break
+        if not np.array_equal(contacts.key, keys):
+            # another candidate list: the earlier iterates, by contact key (0 for new ones)
+            order = np.argsort(keys)
+            shifts = [lookup(keys[order], v[order], contacts.key) for v in shifts]
+            changes = [lookup(keys[order], v[order], contacts.key) for v in changes]
+            keys = contacts.key
+        f = (full["gamma_eff"] - contacts.gamma) - s_in
+        shifts.append(s_in)
+        changes.append(f)
+        shifts, changes = shifts[-ANDERSON_DEPTH - 1 :], changes[-ANDERSON_DEPTH - 1 :]
+        s = s_in + f
+        if len(changes) > 1:
+            dF = np.diff(np.array(changes), axis=0).T
+            dS = np.diff(np.array(shifts), axis=0).T
+            weights = np.linalg.lstsq(dF, f, rcond=None)[0]
+            s = s - (dS + dF) @ weights
+    system.pairs, system.anchor = inner.pairs, inner.anchor
+    if best is None:
+        full = system.evaluate(x, out["P"], contacts, False)
+        res = relative_residual(full["r"][:N3], full["r_law"], full["P"])
+        best = (x, contacts, full, max(res, np.nextafter(tol, np.inf)), iterations, False)
+    return best
 
 
 def _rattlers(contacts: Contacts, k: NDArray, n: int) -> NDArray:

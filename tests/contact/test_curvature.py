@@ -7,6 +7,7 @@ from hypothesis import strategies as st
 from scipy import integrate, special
 
 from contact.curvature import (
+    contact_energy,
     contact_force,
     contact_radius,
     corrected_contact,
@@ -82,6 +83,29 @@ def test_force_closed_form_equals_integral_of_pressure(terms):
             epsrel=1e-12,
         )
         np.testing.assert_allclose(contact_force(a, coeffs, E_STAR), integral, rtol=1e-10)
+
+
+@pytest.mark.parametrize("terms", [1, 2, 3, 4, 6])
+def test_energy_closed_form_equals_integral_of_force_over_displacement(terms):
+    coeffs = curvature_coefficients(10.0, 6.0, terms)
+    for a in (0.5, 3.0, 5.5):
+        gamma = displacement_from_radius(a, coeffs)
+        # W = integral of P d(gamma) along the loading path, parametrised by the approach
+        integral, _ = integrate.quad(
+            lambda g: contact_force(contact_radius(g, coeffs), coeffs, E_STAR),
+            0.0,
+            float(gamma),
+            epsabs=0,
+            epsrel=1e-12,
+        )
+        np.testing.assert_allclose(contact_energy(a, coeffs, E_STAR), integral, rtol=1e-9)
+    hertz = curvature_coefficients(10.0, 6.0, 1)
+    a = 2.0
+    np.testing.assert_allclose(
+        contact_energy(a, hertz, E_STAR),
+        0.4 * contact_force(a, hertz, E_STAR) * displacement_from_radius(a, hertz),
+        rtol=1e-14,
+    )
 
 
 def test_pressure_matches_thesis_expressions():

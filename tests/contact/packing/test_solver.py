@@ -5,9 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from contact.curvature import corrected_contact
+from contact.nonlocal_contact import nonlocal_compliance
 from contact.packing import ContactLaw, Spheres
 from contact.packing import _jamming as J
 from contact.packing import _solver as S
+from contact.packing._contacts import triplets
 from contact.packing._die import die_compaction, die_walls, random_packing
 
 
@@ -159,7 +162,8 @@ def test_relax_reaches_a_force_balanced_minimum(method):
     y, _ = J.relax(x, R, packing.die_radius, h, f_tol=1e-14 * R.min(), rel_tol=1e-7, method=method)
     i, j = J._candidates(y, R, R.min())
     local = np.empty((J._PAIR_BLOCKS, len(R), 3))
-    U, mean_force, _ = J._overlap_forces(y, R, packing.die_radius, h, i, j, F, local)
+    ps, ws = np.zeros(i.size), np.zeros((len(R), 3))
+    U, mean_force, _ = J._overlap_forces(y, R, packing.die_radius, h, i, j, ps, ws, F, local)
     assert 0.0 < U < U_start
     assert np.abs(F).max() <= 1e-7 * mean_force
 
@@ -169,3 +173,58 @@ def test_relax_rejects_an_unknown_method():
     s = packing.spheres
     with pytest.raises(ValueError, match="method"):
         J.relax(s.position, s.radius, packing.die_radius, packing.height, f_tol=1.0, method="cg")
+
+
+def _compressed(n=30, seed=3, squeeze=0.97):
+    packing = random_packing(n, seed=seed)
+    walls = die_walls(packing.die_radius, squeeze * packing.height)
+    x = packing.spheres.position.copy()
+    x[:, 2] *= squeeze
+    return (
+        packing,
+        walls,
+        Spheres(x, packing.spheres.radius, packing.spheres.E, packing.spheres.nu),
+    )
+
+
+def test_fire_with_held_shifts_balances_the_shifted_forces():
+    """The FIRE predictor of the nonlocal fixed point minimises the shifted overlaps."""
+    packing, walls, spheres = _compressed()
+    system = S._System(spheres, walls, ContactLaw(), 0.5 * spheres.radius.min())
+    x = spheres.position.copy()
+    c = system.contacts(x)
+    closed = c.gamma > 0
+    shift = 0.3 * c.gamma[closed].mean() * np.random.default_rng(0).uniform(-1, 1, len(c))
+    system.set_shift(c, shift)
+    y, c_y = S._fire_predictor(system, x, c, 1e-8)
+    shifted = system.evaluate(y, None, c_y, False)
+    assert S.relative_residual(shifted["r"], None, shifted["P"]) <= 1.01 * S.FIRE_TOL
+    system.shift = None
+    plain = system.evaluate(y, None, c_y, False)
+    assert S.relative_residual(plain["r"], None, plain["P"]) > 1e3 * S.FIRE_TOL
+
+
+@pytest.mark.parametrize("terms", [1, 4])
+def test_nonlocal_fixed_point_solves_force_balance_and_contact_law(monkeypatch, terms):
+    """The converged state of the fixed point satisfies the coupled equations (Eq. 2.17)."""
+    monkeypatch.setattr(S, "COUPLED_NEWTON_MAX", 0)  # no fallback to the coupled Newton
+    packing, walls, spheres = _compressed()
+    result = S.solve_step(spheres, walls, ContactLaw("nonlocal", terms))
+    assert result.converged and not result.unloaded
+    c, P = result.contacts, result.force
+    mean = P[P > 0].mean()
+    net = np.zeros((len(spheres), 3))
+    np.add.at(net, c.i, -P[:, None] * c.n)
+    pair = c.j >= 0
+    np.add.at(net, c.j[pair], P[pair, None] * c.n[pair])
+    assert np.abs(net).max() <= 1e-8 * mean
+    # the contact law recomputed from its definition: P_c = P_n(gamma_c + sum_o P_o / n_NL)
+    t = triplets(c)
+    s = spheres
+    theta = np.arccos(t.cos_theta)
+    gamma_nl = np.bincount(
+        t.c, nonlocal_compliance(theta, s.E[t.k], s.nu[t.k], s.radius[t.k]) * P[t.o], len(c)
+    )
+    _, P_law = corrected_contact(c.gamma + gamma_nl, c.coeffs, c.E_star)
+    assert np.abs(P - P_law).max() <= 1e-8 * mean
+    assert np.abs(gamma_nl[P > 0]).max() > 1e-3 * c.gamma[P > 0].max()  # a real correction

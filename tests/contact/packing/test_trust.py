@@ -13,24 +13,34 @@ from contact.packing._linear import LinearSolver
 from contact.packing._trust import steihaug_cg
 
 
-def _system(seed=0, n=12):
+def _system(seed=0, n=12, law=None):
     rng = np.random.default_rng(seed)
     x = rng.uniform([-0.4, -0.4, 0.1], [0.4, 0.4, 0.9], (n, 3))
     R = rng.uniform(0.2, 0.3, n)
-    system = S._System(Spheres(x.copy(), R, 1.5, 0.3), die_walls(0.6, 1.0), ContactLaw(), 0.3)
+    law = ContactLaw() if law is None else law
+    system = S._System(Spheres(x.copy(), R, 1.5, 0.3), die_walls(0.6, 1.0), law, 0.3)
     return system, x
 
 
-def test_force_is_minus_the_gradient_of_the_hertz_energy():
-    system, x = _system()
+@pytest.mark.parametrize(("terms", "shifted"), [(1, False), (4, False), (1, True), (4, True)])
+def test_force_is_minus_the_gradient_of_the_contact_energy(terms, shifted):
+    """Hertz, the 4-term law and both with held approach shifts (the nonlocal fixed point)."""
+    system, x = _system(law=ContactLaw("hertz", terms))
     c = system.contacts(x.copy())
+    if shifted:
+        # shifts that close some open candidates and open some closed contacts
+        shift = np.random.default_rng(3).uniform(-0.02, 0.02, len(c))
+        nearest_open = np.flatnonzero(c.gamma < 0)[np.argmax(c.gamma[c.gamma < 0])]
+        shift[nearest_open] = 0.01 - c.gamma[nearest_open]
+        system.set_shift(c, shift)
+        assert np.any((c.gamma < 0) & (c.gamma + shift > 0))
     out = system.evaluate(x.copy(), None, c, False)
     assert out["P"].max() > 0.0
 
     def energy(z):
         xx = z.reshape(-1, 3)
         cc = system.contacts(xx)
-        return S._merit(system.evaluate(xx, None, cc, False), cc, True)
+        return system.evaluate(xx, None, cc, False)["U"]
 
     h = 1e-6
     z0 = x.ravel()
