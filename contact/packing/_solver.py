@@ -347,17 +347,16 @@ class _System:
 
 
 def _carry_forces(previous: Contacts | None, P_previous: NDArray | None, contacts: Contacts):
-    """Forces of ``previous`` mapped onto ``contacts`` by contact key (0 for new contacts)."""
-    P = np.zeros(len(contacts))
-    if previous is None or P_previous is None or len(previous) == 0:
-        return P
-    old = previous.key
-    order = np.argsort(old)
-    new = contacts.key
-    pos = np.clip(np.searchsorted(old, new, sorter=order), 0, old.size - 1)
-    hit = old[order[pos]] == new
-    P[hit] = P_previous[order[pos[hit]]]
-    return P
+    """Values on ``previous`` (e.g. forces) mapped onto ``contacts`` by key (0 for new ones)."""
+    if previous is None or P_previous is None:
+        return np.zeros(len(contacts))
+    return _by_key(previous.key, P_previous, contacts.key)
+
+
+def _by_key(keys: NDArray, values: NDArray, wanted: NDArray) -> NDArray:
+    """``values`` (given at contact ``keys``, any order) at the ``wanted`` keys, 0 if absent."""
+    order = np.argsort(keys)
+    return lookup(keys[order], np.asarray(values)[order], wanted)
 
 
 def _unloaded(contacts: Contacts, R_min: float) -> bool:
@@ -802,10 +801,9 @@ def _nonlocal_fixed_point(
     )
     inner.pairs, inner.anchor = system.pairs, system.anchor
     s = np.zeros(len(contacts))
-    if previous is not None and len(previous.contacts):
+    if previous is not None:
         old = previous.contacts
-        order = np.argsort(old.key)
-        s = lookup(old.key[order], (previous.gamma_eff - old.gamma)[order], contacts.key)
+        s = _carry_forces(old, previous.gamma_eff - old.gamma, contacts)
     res = np.inf
     best, best_res, best_iteration = None, np.inf, 0
     keys = contacts.key
@@ -846,9 +844,8 @@ def _nonlocal_fixed_point(
             break
         if not np.array_equal(contacts.key, keys):
             # another candidate list: the earlier iterates, by contact key (0 for new ones)
-            order = np.argsort(keys)
-            shifts = [lookup(keys[order], v[order], contacts.key) for v in shifts]
-            changes = [lookup(keys[order], v[order], contacts.key) for v in changes]
+            shifts = [_by_key(keys, v, contacts.key) for v in shifts]
+            changes = [_by_key(keys, v, contacts.key) for v in changes]
             keys = contacts.key
         f = (full["gamma_eff"] - contacts.gamma) - s_in
         shifts.append(s_in)
@@ -861,10 +858,15 @@ def _nonlocal_fixed_point(
             weights = np.linalg.lstsq(dF, f, rcond=None)[0]
             s = s - (dS + dF) @ weights
     system.pairs, system.anchor = inner.pairs, inner.anchor
-    if best is None:
-        full = system.evaluate(x, out["P"], contacts, False)
-        res = relative_residual(full["r"][:N3], full["r_law"], full["P"])
-        best = (x, contacts, full, max(res, np.nextafter(tol, np.inf)), iterations, False)
+    if best is None:  # the first inner solve failed: no iterate of the fixed point
+        best = (
+            x,
+            contacts,
+            system.evaluate(x, out["P"], contacts, False),
+            np.inf,
+            iterations,
+            False,
+        )
     return best
 
 
