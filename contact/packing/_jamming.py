@@ -608,6 +608,7 @@ def relax(
     method: str = "fire",
     memory: int = 5,
     shift=None,
+    refresh: int = 0,
 ) -> tuple[NDArray, float]:
     """Minimise the overlap energy *U* from ``x`` (FIRE or L-BFGS over a Verlet list).
 
@@ -637,6 +638,13 @@ def relax(
         ``j`` ((M,), mm) and of every particle with the die, the bottom and the top punch
         ((N, 3), mm), called at every rebuild of the Verlet list.  The nonlocal solver holds
         the nonlocal displacements (Eq. 2.17) fixed this way (:mod:`._solver`).
+    refresh : int
+        With ``shift``: call ``shift(x, i, j) -> (ps, ws, change)`` with the current centres
+        every ``refresh`` steps (0: ``shift(i, j)`` at the rebuilds only), continuing the
+        minimisation (FIRE velocities, L-BFGS pairs) across the update, so that the shifts
+        follow the state (damped dynamics of the nonlocal law).  It stops once the forces of
+        the shifts in use meet the tolerances and ``change``, the caller's measure of the
+        change of the shifts, is at most ``rel_tol``.
 
     Returns
     -------
@@ -657,12 +665,17 @@ def relax(
     # the state carried across rebuilds of the Verlet list, before the arguments both share
     carried = (S, Y, rho, pairs) if method == "lbfgs" else (v, state)
     minimise = _lbfgs if method == "lbfgs" else _fire
+    change = 0.0
     while done < max_steps:
         i, j = _candidates(x, R, skin)
         if shift is None:
             ps, ws = np.zeros(i.shape[0]), np.zeros((x.shape[0], 3))
+        elif refresh > 0:
+            ps, ws, change = shift(x, i, j)
         else:
-            ps, ws = (np.ascontiguousarray(a, dtype=float) for a in shift(i, j))
+            ps, ws = shift(i, j)
+        ps, ws = np.ascontiguousarray(ps, dtype=float), np.ascontiguousarray(ws, dtype=float)
+        chunk = max_steps - done if shift is None or refresh <= 0 else refresh
         steps, converged = minimise(
             x,
             *carried,
@@ -675,12 +688,12 @@ def relax(
             ws,
             f_tol,
             0.5 * skin,
-            max_steps - done,
+            min(chunk, max_steps - done),
             rel_tol,
             zero,
         )
         done += steps + 1
-        if converged:
+        if converged and change <= rel_tol:
             break
     return x, _max_overlap(x, R, die_radius, height)
 

@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
+from scipy.sparse.linalg import LinearOperator, minres
 
 from contact.curvature import contact_energy
 
@@ -582,7 +583,12 @@ def _die_geometry(walls: list) -> tuple[float, float] | None:
 
 
 def _fire_predictor(
-    system: _System, x: NDArray, contacts: Contacts, tol: float, start_tol: float = FIRE_TOL
+    system: _System,
+    x: NDArray,
+    contacts: Contacts,
+    tol: float,
+    start_tol: float = FIRE_TOL,
+    coupled: _System | None = None,
 ):
     r"""Relax a Hertz step in a die by FIRE before Newton (the rearrangements of the step).
 
@@ -598,28 +604,104 @@ def _fire_predictor(
 
     With a held shift of the approaches (the nonlocal fixed point, :func:`_nonlocal_fixed_point`)
     FIRE minimises the shifted overlaps, the same energy of the one-term law; with curvature
-    terms that is the predictor only, and Newton converges to the *n*-term equilibrium.
+    terms that is the predictor only, and Newton converges to the *n*-term equilibrium.  Given
+    the nonlocal system ``coupled``, the shifts follow the state instead
+    (:func:`_following_shifts`, every :data:`FIRE_REFRESH` steps): damped dynamics of the
+    nonlocal law, which settles where both the forces and the shifts are at rest.
     """
     s = system.spheres
     geometry = _die_geometry(system.walls)
     if geometry is None or np.ptp(s.E) != 0.0 or np.ptp(s.nu) != 0.0 or tol >= FIRE_TOL:
         return x, contacts
     out = system.evaluate(x, None, contacts, False)
-    if relative_residual(out["r"], None, out["P"]) <= start_tol:
+    start = relative_residual(out["r"], None, out["P"])
+    if coupled is not None:
+        full = coupled.evaluate(x, out["P"], contacts, False)
+        start = max(start, relative_residual(np.zeros(1), full["r_law"], out["P"]))
+    if start <= start_tol:
         return x, contacts
     R_min = float(s.radius.min())
+    if coupled is None:
+        shift = None if system.shift is None else _die_shift(system.shift, len(s))
+    else:
+        shift = _following_shifts(coupled, system)
     y, _ = relax(
         x,
         s.radius,
         *geometry,
         f_tol=1e-14 * R_min,
         rel_tol=FIRE_TOL,
-        max_steps=FIRE_STEPS,
+        max_steps=FIRE_STEPS if coupled is None else FOLLOW_STEPS,
         zero=_TOUCH * R_min,
         method=PREDICTOR,
-        shift=None if system.shift is None else _die_shift(system.shift, len(s)),
+        shift=shift,
+        refresh=0 if coupled is None else FIRE_REFRESH,
     )
-    return y, system.contacts(y)
+    contacts = system.contacts(y)
+    if coupled is not None:
+        # hold the nonlocal displacements of the forces FIRE settled with
+        P = _hertz_force(contacts.gamma + system.shift_on(contacts), contacts)
+        gamma_nl = coupled.evaluate(y, P, contacts, False)["gamma_eff"] - contacts.gamma
+        system.set_shift(contacts, gamma_nl)
+    return y, contacts
+
+
+FIRE_REFRESH = 20
+"""FIRE steps between updates of the shifts that follow the state.  At N = 1000, with 100
+steps between updates, the dynamics of a particle in the corner of the die and a punch kept
+oscillating (contact-law residual 1.5e-2 after 200,000 steps); with 20 they settled to 1e-6
+in 10,000 steps."""
+
+FOLLOW_MIXING = 0.5
+"""Fraction of the change of the shifts applied at each update."""
+
+FOLLOW_STEPS = 20_000
+"""FIRE steps at most of the damped nonlocal dynamics (a step that has not settled by then is
+cut back instead)."""
+
+
+def _hertz_force(gamma: NDArray, contacts: Contacts) -> NDArray:
+    r"""One-term (Hertz) force :math:`P_1 = \tfrac43 E^*\mathbb{A}_1 a^3`,
+    :math:`\gamma = \mathbb{A}_1 a^2` (Eqs 2.25-2.35 with *n* = 1), the force of FIRE's
+    overlaps."""
+    A1 = contacts.coeffs[:, 0]
+    return 4.0 / 3.0 * contacts.E_star * A1 * (np.maximum(gamma, 0.0) / A1) ** 1.5
+
+
+def _hertz_approach(P: NDArray, contacts: Contacts) -> NDArray:
+    """Approach at which the one-term law gives the force ``P`` (:func:`_hertz_force`)."""
+    A1 = contacts.coeffs[:, 0]
+    return A1 * np.cbrt((0.75 * P / (contacts.E_star * A1)) ** 2)
+
+
+def _following_shifts(coupled: _System, held: _System):
+    r"""Shifts for :func:`._jamming.relax` that follow the state (damped nonlocal dynamics).
+
+    FIRE applies the one-term force :math:`P_c = P_1(\gamma_c + s_c)` of the shifts held in
+    ``held``.  Each update computes the nonlocal displacements of those forces,
+    :math:`\gamma_{\mathrm{NL},c}(\mathbf{P})` (Eq. 2.17), and holds the shifts at which the
+    one-term law gives the force of the *n*-term law,
+    :math:`P_1(\gamma_c + s_c) = P_n(\gamma_c + \gamma_{\mathrm{NL},c})`, so that at rest
+    the forces are those of the nonlocal *n*-term law in balance.  (For *n* = 1,
+    :math:`s_c = \gamma_{\mathrm{NL},c}`.)  The change reported is the contact-law
+    residual :math:`\max_c|P_c - P_n(\gamma_c + \gamma_{\mathrm{NL},c})|` relative to the
+    mean force (:func:`relative_residual`).
+    """
+    n = held.N
+
+    def shifts(x, i, j):
+        contacts = held.contacts(x)
+        P = _hertz_force(contacts.gamma + held.shift_on(contacts), contacts)
+        full = coupled.evaluate(x, P, contacts, False)
+        Pn = P - full["r_law"]
+        gamma_eff = full["gamma_eff"]
+        target = np.where(Pn > 0.0, _hertz_approach(Pn, contacts), gamma_eff) - contacts.gamma
+        now = held.shift_on(contacts)
+        held.set_shift(contacts, now + FOLLOW_MIXING * (target - now))
+        change = relative_residual(np.zeros(1), full["r_law"], P)
+        return (*_die_shift(held.shift, n)(i, j), change)
+
+    return shifts
 
 
 def _die_shift(shift: tuple[NDArray, NDArray], n: int):
@@ -731,11 +813,96 @@ def _minimise_energy(
     return x, contacts, out, res, iterations, unloaded
 
 
-COUPLED_NEWTON_MAX = 6000
+def _stationary_newton(
+    system: _System,
+    x: NDArray,
+    contacts: Contacts,
+    solver: LinearSolver,
+    *,
+    tol: float,
+    max_iter: int,
+    longest_move: float,
+    R_min: float,
+    regularisation: float,
+):
+    r"""Newton iteration to the nearest stationary point of the energy, minimum or not.
+
+    The nonlocal equilibrium, held at its shifts, can be a saddle of the held-shift energy
+    (the damped nonlocal dynamics settle there; energy minimisation leaves it).  Each
+    iteration solves :math:`\mathbf{H}\mathbf{p} = -\mathbf{g}` by MINRES (symmetric,
+    possibly indefinite), preconditioned like :func:`_minimise_energy`, and halves the step
+    until the force residual decreases.
+
+    Returns
+    -------
+    x, contacts, out, residual, iterations, unloaded
+    """
+    N3 = 3 * system.N
+    out = system.evaluate(x, None, contacts, True)
+    res = relative_residual(out["r"], None, out["P"])
+    unloaded = _unloaded(contacts, R_min)
+    iterations = 0
+    E_scale = float(system.spheres.E.mean() * R_min)
+    count = [0]  # MINRES iterations of the current Newton iteration
+
+    def tick(_):
+        count[0] += 1
+
+    while res > tol and iterations < max_iter and not unloaded:
+        iterations += 1
+        k = out["k"]
+        active = k[k > 0]
+        k_mean = float(active.mean()) if active.size else E_scale
+        rattler = np.repeat(_rattlers(contacts, k, system.N), 3)
+        fix = sp.diags(np.where(rattler, k_mean, 0.0))
+        H = (-out["J"] + fix).tocsr()
+        J_psd = system.evaluate(x, None, contacts, True, "psd")["J"]
+        shift = max(regularisation, PRECONDITIONER_SHIFT) * k_mean
+        M = (-J_psd + fix + sp.diags(np.full(N3, shift))).tocsc()
+        precondition = solver.preconditioner(M)
+        if precondition is None:
+            break
+        g = -out["r"]
+        g[rattler] = 0.0
+        count[0] = 0
+        p, _ = minres(
+            H,
+            -g,
+            M=LinearOperator(H.shape, matvec=precondition),
+            rtol=float(np.clip(res, 1e-10, 0.1)),
+            maxiter=400,
+            callback=tick,
+        )
+        solver.report(count[0])
+        p[rattler] = 0.0
+        longest = float(np.max(np.linalg.norm(p.reshape(-1, 3), axis=1), initial=0.0))
+        if longest > longest_move:
+            p *= longest_move / longest
+        norm0 = float(np.linalg.norm(out["r"]))
+        for _ in range(20):
+            x_try = x + p.reshape(-1, 3)
+            c_try = system.contacts(x_try)
+            trial = system.evaluate(x_try, None, c_try, False)
+            if float(np.linalg.norm(trial["r"])) < norm0:
+                break
+            p = 0.5 * p
+        else:
+            break
+        x, contacts = x_try, c_try
+        unloaded = _unloaded(contacts, R_min)
+        if not unloaded:
+            out = system.evaluate(x, None, contacts, True)
+            res = relative_residual(out["r"], None, out["P"])
+    return x, contacts, out, res, iterations, unloaded
+
+
+COUPLED_NEWTON_MAX = 12000
 """Largest number of unknowns (positions and contact forces) of a nonlocal step for which the
 coupled Newton iteration (sparse LU) follows a fixed-point iteration that did not converge.  At
-N = 1000 (7,100 unknowns) one factorisation took 0.7 s and the iteration stalled at relative
-residuals of 1e-2 to 1e-4 in most load steps."""
+N = 1000 (7,100-9,000 unknowns) one factorisation takes about 0.7 s.  Started from the Hertz
+state it stalled at relative residuals of 1e-2 to 1e-4; started from the best fixed-point
+iterate (residuals of 1e-7 to 1e-6, where the fixed point stagnates as contacts of tiny force
+switch) it converges in one or two iterations."""
 
 FIXED_POINT_ITERATIONS = 40
 """Outer iterations of the nonlocal fixed point at most."""
@@ -771,19 +938,28 @@ def _nonlocal_fixed_point(
     (Eq. 2.17) held fixed, the force balance with :math:`P_c = P_n(\gamma_c(\mathbf{x}) +
     s_c)` is the stationarity of the energy :math:`\sum_c W_c(\gamma_c + s_c)`
     (:func:`contact.curvature.contact_energy`, :math:`\mathrm{d}W/\mathrm{d}\gamma = P_n`).
-    That problem is solved like a Hertz step: FIRE on the shifted overlaps for the
-    rearrangements (:func:`_fire_predictor`, when the start is off balance by more than
-    :data:`FIXED_POINT_FIRE_TOL`), then the trust-region Newton method with
-    multigrid-preconditioned CG (:func:`_minimise_energy`), whose cost grows like *N*.  The
-        map :math:`s \mapsto \gamma_\mathrm{NL}(\mathbf{x}(s), \mathbf{P}(s))` is iterated to its
-    fixed point with Anderson acceleration (Walker & Ni
-    2011, depth :data:`ANDERSON_DEPTH`), starting from the previous step's
-    :math:`\gamma_\mathrm{NL}`.  At the fixed point both the force balance and the contact law
+
+    1. The rearrangements of the step are found first by damped dynamics of the nonlocal law
+       (FIRE with shifts that follow the state, :func:`_fire_predictor` with ``coupled``),
+       when the start is off balance by more than :data:`FIXED_POINT_FIRE_TOL`.  Energy
+       minimisation with the shifts held is not enough: the nonlocal equilibrium can be a
+       saddle of the held-shift energy (at N = 1000 the trust-region minimiser, started
+       0.98e-6 from it, left it and stalled at 5e-2), and iterating held-shift minimisations
+       stagnated at residuals of 5e-2 as every minimisation found another rearrangement.
+    2. The held-shift problem is then solved to its nearest stationary point by Newton
+       iterations (:func:`_stationary_newton`: MINRES, preconditioned by sparse LU for small
+       systems and multigrid at scale), and the map :math:`s \mapsto
+       \gamma_\mathrm{NL}(\mathbf{x}(s), \mathbf{P}(s))` is iterated to its fixed point
+       with Anderson acceleration (Walker & Ni 2011, depth :data:`ANDERSON_DEPTH`).  Later
+       iterations that start off balance by more than :data:`FIXED_POINT_FIRE_TOL` are
+       relaxed by FIRE with the shifts held.
+
+    At the fixed point both the force balance and the contact law
     :math:`g_c = P_c - P_n(\gamma_c + \gamma_{\mathrm{NL},c}) = 0` hold: the converged state
     is that of the coupled equations.  The inner tolerance follows the outer residual (an
     inexact fixed point) down to ``tol``.  The iteration gives up after
-    :data:`FIXED_POINT_STAGNATION` iterations without halving its best residual (beyond the
-    limit load of the nonlocal law the map has no fixed point), so that the step is cut back.
+    :data:`FIXED_POINT_STAGNATION` iterations without halving its best residual, so that the
+    coupled Newton iteration (small systems) or a cut-back of the step takes over.
 
     The iteration starts from the positions given (the previous equilibrium, mapped to the new
     walls), not from the Hertz equilibrium of the step: that would undo, in every step, the
@@ -813,9 +989,18 @@ def _nonlocal_fixed_point(
     for outer in range(FIXED_POINT_ITERATIONS):
         inner.set_shift(contacts, s)
         if not _unloaded(contacts, R_min):
-            x, contacts = _fire_predictor(inner, x, contacts, tol, FIXED_POINT_FIRE_TOL)
+            x, contacts = _fire_predictor(
+                inner,
+                x,
+                contacts,
+                tol,
+                FIXED_POINT_FIRE_TOL,
+                coupled=system if outer == 0 else None,
+            )
+            if outer == 0:
+                s = inner.shift_on(contacts)
         inner_tol = 1e-2 * (tol if not np.isfinite(res) else max(tol, res))
-        x, contacts, out, res_x, its, unloaded = _minimise_energy(
+        x, contacts, out, res_x, its, unloaded = _stationary_newton(
             inner,
             x,
             contacts,
