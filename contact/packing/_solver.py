@@ -266,6 +266,17 @@ class _System:
         s.position = x
         return detect_contacts(s, self.walls, self.law.terms, self.margin, self.pairs)
 
+    def nonlocal_displacement(self, contacts: Contacts, P: NDArray):
+        r""":math:`\gamma_{\mathrm{NL},c} = \sum_o P_o/n^\mathrm{NL}(\theta_{co})` (Eq. 2.17).
+
+        Returns ``(gamma_nl, triplets, compliance, slope)``
+        (:func:`._contacts.compliance_and_slope`).
+        """
+        s = self.spheres
+        t = triplets(contacts)
+        comp, slope = compliance_and_slope(t.cos_theta, s.E[t.k], s.nu[t.k], s.radius[t.k])
+        return np.bincount(t.c, comp * P[t.o], minlength=len(contacts)), t, comp, slope
+
     def evaluate(
         self,
         x: NDArray,
@@ -297,11 +308,7 @@ class _System:
                 out["k"] = k
             return out
         C = len(contacts)
-        s = self.spheres
-        t = triplets(contacts)
-        E, nu, R = s.E[t.k], s.nu[t.k], s.radius[t.k]
-        comp, slope = compliance_and_slope(t.cos_theta, E, nu, R)
-        gamma_nl = np.bincount(t.c, comp * P[t.o], minlength=C)
+        gamma_nl, t, comp, slope = self.nonlocal_displacement(contacts, P)
         gamma_eff = contacts.gamma + gamma_nl
         a, Pn, k = evaluate_law(gamma_eff, contacts)
         r_x, (rows, cols, vals), (ec, ek, es, n) = _force_balance(
@@ -641,8 +648,7 @@ def _fire_predictor(
     if coupled is not None:
         # hold the nonlocal displacements of the forces FIRE settled with
         P = _hertz_force(contacts.gamma + system.shift_on(contacts), contacts)
-        gamma_nl = coupled.evaluate(y, P, contacts, False)["gamma_eff"] - contacts.gamma
-        system.set_shift(contacts, gamma_nl)
+        system.set_shift(contacts, coupled.nonlocal_displacement(contacts, P)[0])
     return y, contacts
 
 
@@ -691,14 +697,13 @@ def _following_shifts(coupled: _System, held: _System):
 
     def shifts(x, i, j):
         contacts = held.contacts(x)
-        P = _hertz_force(contacts.gamma + held.shift_on(contacts), contacts)
-        full = coupled.evaluate(x, P, contacts, False)
-        Pn = P - full["r_law"]
-        gamma_eff = full["gamma_eff"]
-        target = np.where(Pn > 0.0, _hertz_approach(Pn, contacts), gamma_eff) - contacts.gamma
         now = held.shift_on(contacts)
+        P = _hertz_force(contacts.gamma + now, contacts)
+        gamma_eff = contacts.gamma + coupled.nonlocal_displacement(contacts, P)[0]
+        Pn = evaluate_law(gamma_eff, contacts)[1]
+        target = np.where(Pn > 0.0, _hertz_approach(Pn, contacts), gamma_eff) - contacts.gamma
         held.set_shift(contacts, now + FOLLOW_MIXING * (target - now))
-        change = relative_residual(np.zeros(1), full["r_law"], P)
+        change = relative_residual(np.zeros(1), P - Pn, P)
         return (*_die_shift(held.shift, n)(i, j), change)
 
     return shifts
@@ -813,6 +818,12 @@ def _minimise_energy(
     return x, contacts, out, res, iterations, unloaded
 
 
+STATIONARY_STAGNATION = 10
+"""Newton iterations of :func:`_stationary_newton` without halving the best residual after which
+it gives up (at N = 1000 it otherwise spent 200 iterations, 37 s, near 3e-5 while contacts of
+tiny force switched; the coupled Newton iteration converged from there in two)."""
+
+
 def _stationary_newton(
     system: _System,
     x: NDArray,
@@ -844,11 +855,16 @@ def _stationary_newton(
     iterations = 0
     E_scale = float(system.spheres.E.mean() * R_min)
     count = [0]  # MINRES iterations of the current Newton iteration
+    best, best_iteration = res, 0
 
     def tick(_):
         count[0] += 1
 
     while res > tol and iterations < max_iter and not unloaded:
+        if res < 0.5 * best:
+            best, best_iteration = res, iterations
+        elif iterations - best_iteration >= STATIONARY_STAGNATION:
+            break
         iterations += 1
         k = out["k"]
         active = k[k > 0]
