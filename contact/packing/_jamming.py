@@ -644,7 +644,7 @@ def relax(
         minimisation (FIRE velocities, L-BFGS pairs) across the update, so that the shifts
         follow the state (damped dynamics of the nonlocal law).  It stops once the forces of
         the shifts in use meet the tolerances and ``change``, the caller's measure of the
-        change of the shifts, is at most ``rel_tol``.
+        change of the shifts, is at most ``rel_tol``, or once the state is unjammed.
 
     Returns
     -------
@@ -693,7 +693,7 @@ def relax(
             zero,
         )
         done += steps + 1
-        if converged and change <= rel_tol:
+        if converged and (change <= rel_tol or _max_overlap(x, R, die_radius, height) < zero):
             break
     return x, _max_overlap(x, R, die_radius, height)
 

@@ -1004,6 +1004,10 @@ def _nonlocal_fixed_point(
     iterations = 0
     for outer in range(FIXED_POINT_ITERATIONS):
         inner.set_shift(contacts, s)
+        if outer == 0 and (previous is None or previous.unloaded):
+            # from rest (no shifts): first whether the walls leave the packing unloaded, an
+            # equilibrium of every law (FIRE, which the followed shifts of tiny forces slow)
+            x, contacts = _fire_predictor(inner, x, contacts, tol, FIXED_POINT_FIRE_TOL)
         if not _unloaded(contacts, R_min):
             x, contacts = _fire_predictor(
                 inner,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from contact.curvature import corrected_contact
 from contact.nonlocal_contact import nonlocal_compliance
@@ -227,4 +229,56 @@ def test_nonlocal_fixed_point_solves_force_balance_and_contact_law(monkeypatch, 
     )
     _, P_law = corrected_contact(c.gamma + gamma_nl, c.coeffs, c.E_star)
     assert np.abs(P - P_law).max() <= 1e-8 * mean
+    assert np.abs(gamma_nl[P > 0]).max() > 1e-3 * c.gamma[P > 0].max()  # a real correction
+
+
+@settings(max_examples=50, deadline=None)
+@given(gamma=st.floats(1e-6, 0.05), R=st.floats(0.05, 0.2))
+def test_hertz_force_is_the_one_term_law_and_its_approach_the_inverse(gamma, R):
+    """FIRE's force (n = 1) as the packing law computes it, and the approach of a force."""
+    x = np.array([[0.0, 0.0, R - 0.5 * gamma], [0.0, 0.0, 2.1 * R - gamma]])
+    spheres = Spheres(x, np.array([R, 1.1 * R]), 2.0, 0.3)
+    c = S.detect_contacts(spheres, die_walls(5.0, 10.0), 1, 0.5 * R, None)
+    closed = c.gamma > 0
+    assert np.any(closed & (c.j >= 0)) and np.any(closed & (c.j < 0))  # the pair and the punch
+    P = S._hertz_force(c.gamma, c)
+    np.testing.assert_allclose(P, S.evaluate_law(c.gamma, c)[1], rtol=1e-12, atol=0.0)
+    back = S._hertz_approach(P, c)
+    np.testing.assert_allclose(back[closed], c.gamma[closed], rtol=1e-10)
+
+
+@pytest.mark.parametrize("terms", [1, 4])
+def test_damped_nonlocal_dynamics_settle_at_the_nonlocal_equilibrium(terms):
+    """FIRE with shifts that follow the state comes to rest where the n-term nonlocal law holds.
+
+    At rest the held shifts are gamma_NL of the forces (Eq. 2.17) and the forces of the
+    n-term law at gamma + gamma_NL balance every particle: both recomputed here from their
+    definitions, to the FIRE tolerance.
+    """
+    packing, walls, spheres = _compressed()
+    margin = 0.5 * spheres.radius.min()
+    law = ContactLaw("nonlocal", terms)
+    coupled = S._System(spheres, walls, law, margin)
+    held = S._System(spheres, walls, ContactLaw("hertz", terms), margin)
+    x = spheres.position.copy()
+    c = held.contacts(x)
+    held.set_shift(c, np.zeros(len(c)))
+    y, c = S._fire_predictor(held, x, c, 1e-8, 0.0, coupled=coupled)
+    s = held.shift_on(c)
+    P = S.evaluate_law(c.gamma + s, c)[1]
+    mean = P[P > 0].mean()
+    t = triplets(c)
+    theta = np.arccos(t.cos_theta)
+    gamma_nl = np.bincount(
+        t.c,
+        nonlocal_compliance(theta, spheres.E[t.k], spheres.nu[t.k], spheres.radius[t.k]) * P[t.o],
+        len(c),
+    )
+    _, P_law = corrected_contact(c.gamma + gamma_nl, c.coeffs, c.E_star)
+    assert np.abs(P - P_law).max() <= 1e-4 * mean
+    net = np.zeros((len(spheres), 3))
+    np.add.at(net, c.i, -P[:, None] * c.n)
+    pair = c.j >= 0
+    np.add.at(net, c.j[pair], P[pair, None] * c.n[pair])
+    assert np.abs(net).max() <= 1e-4 * mean
     assert np.abs(gamma_nl[P > 0]).max() > 1e-3 * c.gamma[P > 0].max()  # a real correction
