@@ -19,15 +19,19 @@ of every contact) and Steihaug-Toint CG (:mod:`._trust`, :func:`_minimise_energy
 A nonlocal step is a fixed point of such conservative problems
 (:func:`_nonlocal_fixed_point`): with the nonlocal displacements :math:`\gamma_\mathrm{NL}`
 held fixed, the force balance is the stationarity of :math:`\sum_c W_c(\gamma_c +
-\gamma_{\mathrm{NL},c})` (:func:`contact.curvature.contact_energy`), solved as a Hertz step;
+\gamma_{\mathrm{NL},c})` (:func:`contact.curvature.contact_energy`);
 :math:`\gamma_\mathrm{NL}` is then updated from the forces, with Anderson acceleration,
-until the contact law holds as well.  Every linear solve is then symmetric positive definite
-(sparse LU for small systems, multigrid-preconditioned CG at scale), whereas the coupled
-Jacobian in positions and forces is not symmetric and needed a sparse LU whose fill-in grows
-like :math:`N^2`.  That coupled Newton iteration (analytic sparse Jacobian, sparse LU, a
-trust region on the particle displacements and a backtracking line search on
-:math:`\|\mathbf{r}\|_2`) remains as the fallback of small nonlocal systems whose fixed point
-does not converge.  Hertz with curvature terms is conservative too and is minimised directly.
+until the contact law holds as well.  The rearrangements of the step are found first by damped
+dynamics of the nonlocal law (FIRE whose shifts follow the state, :func:`_following_shifts`),
+and the held-shift problems are solved to their nearest stationary point, which need not be a
+minimum, by Newton iterations with MINRES (:func:`_stationary_newton`).  Every linear solve
+is then symmetric (sparse LU for small systems, multigrid-preconditioned Krylov iterations at
+scale), whereas the coupled Jacobian in positions and forces is not symmetric and needs a
+sparse LU whose fill-in grows like :math:`N^2`.  That coupled Newton iteration (analytic
+sparse Jacobian, sparse LU, a trust region on the particle displacements and a backtracking
+line search on :math:`\|\mathbf{r}\|_2`) polishes, for systems of at most
+:data:`COUPLED_NEWTON_MAX` unknowns, a fixed point that stagnated.  Hertz with curvature terms
+is conservative too and is minimised directly.
 
 Rattlers and floppy modes (particles without contacts, or frictionless directions without
 stiffness) make the Jacobian singular.  The rows of a rattler (a particle without a closed
