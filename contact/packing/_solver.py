@@ -729,6 +729,37 @@ def _die_shift(shift: tuple[NDArray, NDArray], n: int):
     return overlaps
 
 
+def _newton_system(
+    system: _System,
+    x: NDArray,
+    contacts: Contacts,
+    out: dict,
+    solver: LinearSolver,
+    regularisation: float,
+    R_min: float,
+):
+    r"""Hessian, gradient, preconditioner and rattler rows of a Newton step on the energy.
+
+    The Hessian is the consistent :math:`-\partial\mathbf{r}/\partial\mathbf{x}`; the
+    preconditioner solves with the positive semi-definite stiffness (``geometric="psd"``) plus
+    :data:`PRECONDITIONER_SHIFT` (at least ``regularisation``) times the mean contact stiffness
+    (``None`` if it cannot be built).  A rattler (no closed contact) gets identity rows scaled
+    by that stiffness and no gradient, so it stays put.
+    """
+    k = out["k"]
+    active = k[k > 0]
+    k_mean = float(active.mean()) if active.size else float(system.spheres.E.mean() * R_min)
+    rattler = np.repeat(_rattlers(contacts, k, system.N), 3)
+    fix = sp.diags(np.where(rattler, k_mean, 0.0))
+    H = (-out["J"] + fix).tocsr()
+    J_psd = system.evaluate(x, None, contacts, True, "psd")["J"]
+    shift = max(regularisation, PRECONDITIONER_SHIFT) * k_mean
+    M = (-J_psd + fix + sp.diags(np.full(3 * system.N, shift))).tocsc()
+    g = -out["r"]
+    g[rattler] = 0.0
+    return H, g, solver.preconditioner(M), rattler
+
+
 def _minimise_energy(
     system: _System,
     x: NDArray,
@@ -755,29 +786,18 @@ def _minimise_energy(
     -------
     x, contacts, out, residual, iterations, unloaded
     """
-    N3 = 3 * system.N
     out = system.evaluate(x, None, contacts, True)
     res = relative_residual(out["r"], None, out["P"])
     unloaded = _unloaded(contacts, R_min)
     iterations = 0
     delta = None
-    E_scale = float(system.spheres.E.mean() * R_min)
     while res > tol and iterations < max_iter and not unloaded:
         iterations += 1
-        k = out["k"]
-        active = k[k > 0]
-        k_mean = float(active.mean()) if active.size else E_scale
-        rattler = np.repeat(_rattlers(contacts, k, system.N), 3)
-        fix = sp.diags(np.where(rattler, k_mean, 0.0))
-        H = (-out["J"] + fix).tocsr()
-        J_psd = system.evaluate(x, None, contacts, True, "psd")["J"]
-        shift = max(regularisation, PRECONDITIONER_SHIFT) * k_mean
-        M = (-J_psd + fix + sp.diags(np.full(N3, shift))).tocsc()
-        precondition = solver.preconditioner(M)
+        H, g, precondition, rattler = _newton_system(
+            system, x, contacts, out, solver, regularisation, R_min
+        )
         if precondition is None:
             break
-        g = -out["r"]
-        g[rattler] = 0.0
         if delta is None:
             # the radius of the preconditioned gradient step M^-1 g (a PSD Newton step)
             delta = float(np.sqrt(max(g @ precondition(g), 0.0)))
@@ -852,12 +872,10 @@ def _stationary_newton(
     -------
     x, contacts, out, residual, iterations, unloaded
     """
-    N3 = 3 * system.N
     out = system.evaluate(x, None, contacts, True)
     res = relative_residual(out["r"], None, out["P"])
     unloaded = _unloaded(contacts, R_min)
     iterations = 0
-    E_scale = float(system.spheres.E.mean() * R_min)
     count = [0]  # MINRES iterations of the current Newton iteration
     best, best_iteration = res, 0
 
@@ -870,20 +888,11 @@ def _stationary_newton(
         elif iterations - best_iteration >= STATIONARY_STAGNATION:
             break
         iterations += 1
-        k = out["k"]
-        active = k[k > 0]
-        k_mean = float(active.mean()) if active.size else E_scale
-        rattler = np.repeat(_rattlers(contacts, k, system.N), 3)
-        fix = sp.diags(np.where(rattler, k_mean, 0.0))
-        H = (-out["J"] + fix).tocsr()
-        J_psd = system.evaluate(x, None, contacts, True, "psd")["J"]
-        shift = max(regularisation, PRECONDITIONER_SHIFT) * k_mean
-        M = (-J_psd + fix + sp.diags(np.full(N3, shift))).tocsc()
-        precondition = solver.preconditioner(M)
+        H, g, precondition, rattler = _newton_system(
+            system, x, contacts, out, solver, regularisation, R_min
+        )
         if precondition is None:
             break
-        g = -out["r"]
-        g[rattler] = 0.0
         count[0] = 0
         p, _ = minres(
             H,
