@@ -52,7 +52,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.sparse.linalg import LinearOperator, minres
+from scipy.sparse.linalg import LinearOperator, gmres, minres
 
 from contact.curvature import contact_energy
 
@@ -469,8 +469,9 @@ def solve_step(
             R_min=R_min,
             regularisation=regularisation,
         )
-        # the coupled Newton iteration (sparse LU) is the fallback of small systems only
-        coupled = res > tol and not unloaded and N3 + len(contacts) <= COUPLED_NEWTON_MAX
+        # the coupled Newton iteration: sparse LU for small systems, GMRES from a close iterate
+        small = N3 + len(contacts) <= COUPLED_NEWTON_MAX
+        coupled = res > tol and not unloaded and (small or res <= COUPLED_KRYLOV_START)
         if coupled:
             P = out["P"]
             out = system.evaluate(x, P, contacts, True)
@@ -491,7 +492,10 @@ def solve_step(
             k_mean = active.mean() if active.size else float(work.E.mean() * R_min)
             shift = np.r_[np.full(N3, lam * k_mean), np.zeros(J.shape[0] - N3)]
             A = (-J + sp.diags(shift, format="csc")).tocsc()
-            step = solver.solve(A, out["r"], symmetric=False)
+            if A.shape[0] <= COUPLED_NEWTON_MAX:
+                step = solver.solve(A, out["r"], symmetric=False)
+            else:
+                step = _coupled_krylov(A, out, system, x, contacts, solver, regularisation, R_min)
             if step is None:
                 continue
             longest = np.max(np.linalg.norm(step[:N3].reshape(-1, 3), axis=1), initial=0.0)
@@ -925,6 +929,61 @@ def _stationary_newton(
     return x, contacts, out, res, iterations, unloaded
 
 
+COUPLED_KRYLOV_START = 1e-4
+"""Largest residual of the best fixed-point iterate from which a system too large for LU is
+polished by the coupled Newton iteration with GMRES (:func:`_coupled_krylov`)."""
+
+
+def _coupled_krylov(A, out, system, x, contacts, solver, regularisation, R_min):
+    r"""Coupled Newton step by GMRES with a block preconditioner (systems too large for LU).
+
+    With :math:`\mathbf{A} = -\partial(\mathbf{r}, \mathbf{g})/\partial(\mathbf{x},
+    \mathbf{P})` in blocks, the preconditioner is the block factorisation with the diagonal
+    :math:`\mathbf{D}` of :math:`\mathbf{A}_{PP} = -(\mathbf{I} - k\,\mathbf{C})` and, for
+    the Schur complement :math:`\mathbf{A}_{xx} - \mathbf{A}_{xP}\mathbf{D}^{-1}
+    \mathbf{A}_{Px}` (the stiffness of the problem with the nonlocal displacements held), the
+    preconditioner of the held-shift Newton iteration (:func:`_newton_system`: multigrid on the
+    positive semi-definite stiffness).  ``None`` if GMRES does not converge.
+    """
+    N3 = 3 * system.N
+    held = _System(
+        system.spheres, system.walls, ContactLaw("hertz", system.law.terms), system.margin
+    )
+    held.pairs, held.anchor = system.pairs, system.anchor
+    held.set_shift(contacts, out["gamma_eff"] - contacts.gamma)
+    held_out = held.evaluate(x, None, contacts, True)
+    _, _, precondition, _ = _newton_system(
+        held, x, contacts, held_out, solver, regularisation, R_min
+    )
+    if precondition is None:
+        return None
+    A = A.tocsr()
+    A_xp, A_px = A[:N3, N3:], A[N3:, :N3]
+    d = A.diagonal()[N3:]
+
+    def apply(u):
+        y_x = precondition(u[:N3] - A_xp @ (u[N3:] / d))
+        return np.concatenate([y_x, (u[N3:] - A_px @ y_x) / d])
+
+    count = [0]
+
+    def tick(_):
+        count[0] += 1
+
+    step, info = gmres(
+        A,
+        out["r"],
+        M=LinearOperator(A.shape, matvec=apply),
+        rtol=1e-3,
+        restart=60,
+        maxiter=10,
+        callback=tick,
+        callback_type="pr_norm",
+    )
+    solver.report(count[0])
+    return step if info == 0 and np.all(np.isfinite(step)) else None
+
+
 COUPLED_NEWTON_MAX = 12000
 """Largest number of unknowns (positions and contact forces) of a nonlocal step for which the
 coupled Newton iteration (sparse LU) follows a fixed-point iteration that did not converge.  At
@@ -1048,8 +1107,6 @@ def _nonlocal_fixed_point(
         if unloaded:
             system.pairs, system.anchor = inner.pairs, inner.anchor
             return x, contacts, out, 0.0, iterations, True
-        if not res_x <= inner_tol:
-            break
         s_in = inner.shift_on(contacts)
         full = system.evaluate(x, out["P"], contacts, False)
         res = relative_residual(full["r"][:N3], full["r_law"], full["P"])
@@ -1058,6 +1115,8 @@ def _nonlocal_fixed_point(
                 best_iteration = outer
             best_res = res
             best = (x, contacts, full, res, iterations, False)
+        if not res_x <= inner_tol:
+            break
         if res <= tol or outer - best_iteration >= FIXED_POINT_STAGNATION:
             break
         if not np.array_equal(contacts.key, keys):

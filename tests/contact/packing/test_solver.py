@@ -212,6 +212,24 @@ def test_nonlocal_fixed_point_solves_force_balance_and_contact_law(monkeypatch, 
     monkeypatch.setattr(S, "COUPLED_NEWTON_MAX", 0)  # no fallback to the coupled Newton
     packing, walls, spheres = _compressed()
     result = S.solve_step(spheres, walls, ContactLaw("nonlocal", terms))
+    _assert_nonlocal_equilibrium(result, spheres)
+
+
+def test_coupled_newton_with_gmres_converges_from_a_fixed_point_iterate(monkeypatch):
+    """The polish of systems too large for LU: block-preconditioned GMRES Newton steps."""
+    monkeypatch.setattr(S, "COUPLED_NEWTON_MAX", 0)  # no sparse LU of the coupled Jacobian
+    monkeypatch.setattr(S, "COUPLED_KRYLOV_START", 1.0)
+    monkeypatch.setattr(S, "FIXED_POINT_ITERATIONS", 1)  # the fixed point cannot converge
+    calls = []
+    krylov = S._coupled_krylov
+    monkeypatch.setattr(S, "_coupled_krylov", lambda *a: calls.append(1) or krylov(*a))
+    packing, walls, spheres = _compressed()
+    result = S.solve_step(spheres, walls, ContactLaw("nonlocal", 4))
+    assert calls
+    _assert_nonlocal_equilibrium(result, spheres)
+
+
+def _assert_nonlocal_equilibrium(result, spheres):
     assert result.converged and not result.unloaded
     c, P = result.contacts, result.force
     mean = P[P > 0].mean()
