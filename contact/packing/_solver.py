@@ -29,9 +29,10 @@ is then symmetric (sparse LU for small systems, multigrid-preconditioned Krylov 
 scale), whereas the coupled Jacobian in positions and forces is not symmetric and needs a
 sparse LU whose fill-in grows like :math:`N^2`.  That coupled Newton iteration (analytic
 sparse Jacobian, sparse LU, a trust region on the particle displacements and a backtracking
-line search on :math:`\|\mathbf{r}\|_2`) polishes, for systems of at most
-:data:`COUPLED_NEWTON_MAX` unknowns, a fixed point that stagnated.  Hertz with curvature terms
-is conservative too and is minimised directly.
+line search on :math:`\|\mathbf{r}\|_2`) polishes a fixed point that stagnated: with sparse
+LU up to :data:`COUPLED_NEWTON_MAX` unknowns, and beyond, from an iterate within
+:data:`COUPLED_KRYLOV_START`, with GMRES and a block preconditioner (:func:`_coupled_krylov`).
+Hertz with curvature terms is conservative too and is minimised directly.
 
 Rattlers and floppy modes (particles without contacts, or frictionless directions without
 stiffness) make the Jacobian singular.  The rows of a rattler (a particle without a closed
@@ -1047,7 +1048,7 @@ def _nonlocal_fixed_point(
     is that of the coupled equations.  The inner tolerance follows the outer residual (an
     inexact fixed point) down to ``tol``.  The iteration gives up after
     :data:`FIXED_POINT_STAGNATION` iterations without halving its best residual, so that the
-    coupled Newton iteration (small systems) or a cut-back of the step takes over.
+    coupled Newton iteration (:func:`solve_step`) or a cut-back of the step takes over.
 
     The iteration starts from the positions given (the previous equilibrium, mapped to the new
     walls), not from the Hertz equilibrium of the step: that would undo, in every step, the
