@@ -871,7 +871,8 @@ def _stationary_newton(
     (the damped nonlocal dynamics settle there; energy minimisation leaves it).  Each
     iteration solves :math:`\mathbf{H}\mathbf{p} = -\mathbf{g}` by MINRES (symmetric,
     possibly indefinite), preconditioned like :func:`_minimise_energy`, and halves the step
-    until the force residual decreases.
+    until the force residual decreases; when 20 halvings do not, the (reused) preconditioner is
+    rebuilt once before the iteration gives up.
 
     Returns
     -------
@@ -883,6 +884,7 @@ def _stationary_newton(
     iterations = 0
     count = [0]  # MINRES iterations of the current Newton iteration
     best, best_iteration = res, 0
+    fresh = False  # the preconditioner was rebuilt after a failed line search
 
     def tick(_):
         count[0] += 1
@@ -921,7 +923,12 @@ def _stationary_newton(
                 break
             p = 0.5 * p
         else:
-            break
+            if fresh:
+                break
+            # no decrease along a direction from a reused preconditioner: rebuild it once
+            solver.stale, fresh = True, True
+            continue
+        fresh = False
         x, contacts = x_try, c_try
         unloaded = _unloaded(contacts, R_min)
         if not unloaded:
