@@ -32,6 +32,16 @@ LU_REBUILD_AFTER = 8
 """CG iterations after which a factorisation used as preconditioner is computed afresh."""
 
 
+class IterationCount:
+    """Callback of a SciPy Krylov solver that counts its iterations in ``n``."""
+
+    def __init__(self):
+        self.n = 0
+
+    def __call__(self, _):
+        self.n += 1
+
+
 class LinearSolver:
     """Solver of :math:`\\mathbf{A}\\,\\mathbf{u} = \\mathbf{b}` with a reusable preconditioner.
 
@@ -80,25 +90,21 @@ class LinearSolver:
                 return None
             return u if np.all(np.isfinite(u)) else None
         A = A.tocsr()
-        count = [0]
-
-        def tick(_):
-            count[0] += 1
-
+        count = IterationCount()
         for _attempt in range(2):
             if self.stale or self.hierarchy is None or self.hierarchy.levels[0].A.shape != A.shape:
                 self._setup(A)
-            count[0] = 0
+            count.n = 0
             u, info = cg(
                 A,
                 b,
                 rtol=self.rtol,
                 maxiter=400,
                 M=self.hierarchy.aspreconditioner(cycle="V"),
-                callback=tick,
+                callback=count,
             )
-            self.cg_iterations.append(count[0])
-            self.stale = count[0] > self.rebuild_after
+            self.cg_iterations.append(count.n)
+            self.stale = count.n > self.rebuild_after
             if info == 0 and np.all(np.isfinite(u)):
                 return u
             self.stale = True

@@ -69,7 +69,7 @@ from ._contacts import (
     triplets,
 )
 from ._jamming import relax
-from ._linear import LinearSolver
+from ._linear import IterationCount, LinearSolver
 from ._model import ContactLaw, CylindricalDie, Plane, Spheres
 from ._trust import steihaug_cg
 
@@ -882,13 +882,9 @@ def _stationary_newton(
     res = relative_residual(out["r"], None, out["P"])
     unloaded = _unloaded(contacts, R_min)
     iterations = 0
-    count = [0]  # MINRES iterations of the current Newton iteration
+    count = IterationCount()  # MINRES iterations of the current Newton iteration
     best, best_iteration = res, 0
     fresh = False  # the preconditioner was rebuilt after a failed line search
-
-    def tick(_):
-        count[0] += 1
-
     while res > tol and iterations < max_iter and not unloaded:
         if res < 0.5 * best:
             best, best_iteration = res, iterations
@@ -900,16 +896,16 @@ def _stationary_newton(
         )
         if precondition is None:
             break
-        count[0] = 0
+        count.n = 0
         p, _ = minres(
             H,
             -g,
             M=LinearOperator(H.shape, matvec=precondition),
             rtol=float(np.clip(res, 1e-10, 0.1)),
             maxiter=400,
-            callback=tick,
+            callback=count,
         )
-        solver.report(count[0])
+        solver.report(count.n)
         p[rattler] = 0.0
         longest = float(np.max(np.linalg.norm(p.reshape(-1, 3), axis=1), initial=0.0))
         if longest > longest_move:
@@ -937,6 +933,16 @@ def _stationary_newton(
     return x, contacts, out, res, iterations, unloaded
 
 
+def _held(system: _System) -> _System:
+    """The conservative problem of a nonlocal ``system`` with its nonlocal displacements held
+    (set by :meth:`_System.set_shift`): the *n*-term law of the same contacts and candidates."""
+    held = _System(
+        system.spheres, system.walls, ContactLaw("hertz", system.law.terms), system.margin
+    )
+    held.pairs, held.anchor = system.pairs, system.anchor
+    return held
+
+
 COUPLED_KRYLOV_START = 1e-4
 """Largest residual of the best fixed-point iterate from which a system too large for LU is
 polished by the coupled Newton iteration with GMRES (:func:`_coupled_krylov`)."""
@@ -954,10 +960,7 @@ def _coupled_krylov(A, out, system, x, contacts, solver, regularisation, R_min):
     positive semi-definite stiffness).  ``None`` if GMRES does not converge.
     """
     N3 = 3 * system.N
-    held = _System(
-        system.spheres, system.walls, ContactLaw("hertz", system.law.terms), system.margin
-    )
-    held.pairs, held.anchor = system.pairs, system.anchor
+    held = _held(system)
     held.set_shift(contacts, out["gamma_eff"] - contacts.gamma)
     held_out = held.evaluate(x, None, contacts, True)
     _, _, precondition, _ = _newton_system(
@@ -973,11 +976,7 @@ def _coupled_krylov(A, out, system, x, contacts, solver, regularisation, R_min):
         y_x = precondition(u[:N3] - A_xp @ (u[N3:] / d))
         return np.concatenate([y_x, (u[N3:] - A_px @ y_x) / d])
 
-    count = [0]
-
-    def tick(_):
-        count[0] += 1
-
+    count = IterationCount()
     step, info = gmres(
         A,
         out["r"],
@@ -985,10 +984,10 @@ def _coupled_krylov(A, out, system, x, contacts, solver, regularisation, R_min):
         rtol=1e-3,
         restart=60,
         maxiter=10,
-        callback=tick,
+        callback=count,
         callback_type="pr_norm",
     )
-    solver.report(count[0])
+    solver.report(count.n)
     return step if info == 0 and np.all(np.isfinite(step)) else None
 
 
@@ -1068,10 +1067,7 @@ def _nonlocal_fixed_point(
         inner tolerance, ``r_law`` the contact-law residual).
     """
     N3 = 3 * system.N
-    inner = _System(
-        system.spheres, system.walls, ContactLaw("hertz", system.law.terms), system.margin
-    )
-    inner.pairs, inner.anchor = system.pairs, system.anchor
+    inner = _held(system)
     s = np.zeros(len(contacts))
     if previous is not None:
         old = previous.contacts
