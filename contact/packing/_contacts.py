@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
@@ -36,6 +37,7 @@ __all__ = [
     "effective_radius",
     "evaluate_law",
     "impinged_pairs",
+    "nonlocal_sum",
     "triplets",
 ]
 
@@ -267,6 +269,70 @@ def triplets(contacts: Contacts, active: NDArray | None = None) -> Triplets:
     sc, so = ends_s[first], ends_s[second]
     cos_theta = np.einsum("ij,ij->i", contacts.n[c], contacts.n[o]) * sc * so
     return Triplets(c, o, ends_k[first], sc, so, np.clip(cos_theta, -1.0, 1.0))
+
+
+def nonlocal_sum(contacts: Contacts, P: NDArray, spheres: Spheres) -> NDArray:
+    r""":math:`\gamma_{\mathrm{NL},c} = \sum_o P_o/n^\mathrm{NL}(\theta_{co})` over the
+    triplets of ``contacts`` (Eqs 1.4, 2.17-2.18), without building them.
+
+    The same sum as ``bincount(t.c, compliance * P[t.o])`` over :func:`triplets` with
+    :func:`compliance_and_slope`, by a compiled loop over the contacts of each particle: the
+    damped nonlocal dynamics of the solver evaluates it every few FIRE steps.
+    """
+    out = np.zeros(len(contacts))
+    _nonlocal_sum(
+        contacts.i,
+        contacts.j,
+        np.ascontiguousarray(contacts.n),
+        np.asarray(P, dtype=float),
+        spheres.E,
+        spheres.nu,
+        spheres.radius,
+        out,
+    )
+    return out
+
+
+@numba.njit(cache=True)
+def _nonlocal_sum(i, j, n, P, E, nu, R, out):
+    """Kernel of :func:`nonlocal_sum`: contacts listed per particle, then summed per contact."""
+    N, C = R.shape[0], i.shape[0]
+    start = np.zeros(N + 1, np.int64)
+    for c in range(C):
+        start[i[c] + 1] += 1
+        if j[c] >= 0:
+            start[j[c] + 1] += 1
+    for k in range(N):
+        start[k + 1] += start[k]
+    fill = start[:-1].copy()
+    member = np.empty(start[N], np.int64)
+    sign = np.empty(start[N])
+    for c in range(C):
+        member[fill[i[c]]], sign[fill[i[c]]] = c, 1.0
+        fill[i[c]] += 1
+        if j[c] >= 0:
+            member[fill[j[c]]], sign[fill[j[c]]] = c, -1.0
+            fill[j[c]] += 1
+    for c in range(C):
+        total = 0.0
+        for end in range(2):
+            k = i[c] if end == 0 else j[c]
+            if k < 0:
+                continue
+            sc = 1.0 if end == 0 else -1.0
+            pref = (1.0 + nu[k]) / (4.0 * np.pi * R[k] * E[k])
+            for m in range(start[k], start[k + 1]):
+                o = member[m]
+                if o == c or P[o] == 0.0:
+                    continue
+                q = sc * sign[m] * (n[c, 0] * n[o, 0] + n[c, 1] * n[o, 1] + n[c, 2] * n[o, 2])
+                q = min(1.0, max(-1.0, q))
+                s = np.sqrt(max(0.5 * (1.0 - q), 1e-12))
+                bracket = (
+                    -2.0 * (1.0 - nu[k]) / s - 2.0 * (1.0 - 2.0 * nu[k]) + (7.0 - 8.0 * nu[k]) * s
+                )
+                total += pref * bracket * P[o]
+        out[c] = total
 
 
 def compliance_and_slope(

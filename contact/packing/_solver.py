@@ -66,6 +66,7 @@ from ._contacts import (
     detect_contacts,
     evaluate_law,
     lookup,
+    nonlocal_sum,
     triplets,
 )
 from ._jamming import relax
@@ -142,16 +143,20 @@ def _force_balance(
     k_stiff: NDArray | None,
     n_bodies: int,
     geometric: bool | str = True,
+    jacobian: bool = True,
 ):
     """Residual of the force balance and its Jacobian blocks (positions; forces if nonlocal).
 
     ``geometric``: True for the consistent Jacobian, False without the geometric term of the
-    pairs, ``"psd"`` with that term of the opposite sign.
+    pairs, ``"psd"`` with that term of the opposite sign.  Without ``jacobian`` the blocks are
+    ``None``.
     """
     ec, ek, eo, es = _endpoints(contacts)
     n = contacts.n[ec]
     push = -(P[ec] * es)[:, None] * n
     r = np.column_stack([np.bincount(ek, push[:, a], minlength=n_bodies) for a in range(3)])
+    if not jacobian:
+        return r.ravel(), None, (ec, ek, es, n)
     nn = n[:, :, None] * n[:, None, :]
     kind = contacts.kind[ec]
     d = contacts.d[ec]
@@ -271,13 +276,15 @@ class _System:
         s.position = x
         return detect_contacts(s, self.walls, self.law.terms, self.margin, self.pairs)
 
-    def nonlocal_displacement(self, contacts: Contacts, P: NDArray):
+    def nonlocal_displacement(self, contacts: Contacts, P: NDArray, jacobian: bool = False):
         r""":math:`\gamma_{\mathrm{NL},c} = \sum_o P_o/n^\mathrm{NL}(\theta_{co})` (Eq. 2.17).
 
-        Returns ``(gamma_nl, triplets, compliance, slope)``
-        (:func:`._contacts.compliance_and_slope`).
+        Returns ``gamma_nl``; with ``jacobian``, ``(gamma_nl, triplets, compliance, slope)``
+        (:func:`._contacts.compliance_and_slope`) for the derivatives.
         """
         s = self.spheres
+        if not jacobian:
+            return nonlocal_sum(contacts, P, s)
         t = triplets(contacts)
         comp, slope = compliance_and_slope(t.cos_theta, s.E[t.k], s.nu[t.k], s.radius[t.k])
         return np.bincount(t.c, comp * P[t.o], minlength=len(contacts)), t, comp, slope
@@ -301,19 +308,31 @@ class _System:
             if self.shift is not None:
                 gamma_eff = gamma_eff + self.shift_on(contacts)
             a, Pn, k = evaluate_law(gamma_eff, contacts)
-            r, (rows, cols, vals), _ = _force_balance(contacts, Pn, k, self.N, geometric)
+            r, blocks, _ = _force_balance(contacts, Pn, k, self.N, geometric, jacobian)
             if self.law.terms == 1:
                 U = 0.4 * np.sum(Pn * np.maximum(gamma_eff, 0.0))
             else:
                 U = np.sum(contact_energy(a, contacts.coeffs, contacts.E_star))
             out = {"r": r, "r_law": None, "P": Pn, "a": a, "gamma_eff": gamma_eff, "U": float(U)}
             if jacobian:
-                J = sp.coo_matrix((vals, (rows, cols)), shape=(N3, N3)).tocsc()
+                J = sp.coo_matrix((blocks[2], (blocks[0], blocks[1])), shape=(N3, N3)).tocsc()
                 out["J"] = J
                 out["k"] = k
             return out
         C = len(contacts)
-        gamma_nl, t, comp, slope = self.nonlocal_displacement(contacts, P)
+        if not jacobian:
+            gamma_eff = contacts.gamma + self.nonlocal_displacement(contacts, P)
+            a, Pn, _ = evaluate_law(gamma_eff, contacts)
+            r_x = _force_balance(contacts, P, None, self.N, geometric, jacobian=False)[0]
+            g = P - Pn
+            return {
+                "r": np.concatenate([r_x, g]),
+                "r_law": g,
+                "P": P,
+                "a": a,
+                "gamma_eff": gamma_eff,
+            }
+        gamma_nl, t, comp, slope = self.nonlocal_displacement(contacts, P, jacobian=True)
         gamma_eff = contacts.gamma + gamma_nl
         a, Pn, k = evaluate_law(gamma_eff, contacts)
         r_x, (rows, cols, vals), (ec, ek, es, n) = _force_balance(
@@ -657,7 +676,7 @@ def _fire_predictor(
     if coupled is not None:
         # hold the nonlocal displacements of the forces FIRE settled with
         P = _hertz_force(contacts.gamma + system.shift_on(contacts), contacts)
-        system.set_shift(contacts, coupled.nonlocal_displacement(contacts, P)[0])
+        system.set_shift(contacts, coupled.nonlocal_displacement(contacts, P))
     return y, contacts
 
 
@@ -708,7 +727,7 @@ def _following_shifts(coupled: _System, held: _System):
         contacts = held.contacts(x)
         now = held.shift_on(contacts)
         P = _hertz_force(contacts.gamma + now, contacts)
-        gamma_eff = contacts.gamma + coupled.nonlocal_displacement(contacts, P)[0]
+        gamma_eff = contacts.gamma + coupled.nonlocal_displacement(contacts, P)
         Pn = evaluate_law(gamma_eff, contacts)[1]
         target = np.where(Pn > 0.0, _hertz_approach(Pn, contacts), gamma_eff) - contacts.gamma
         held.set_shift(contacts, now + FOLLOW_MIXING * (target - now))

@@ -12,7 +12,7 @@ from contact.nonlocal_contact import nonlocal_compliance
 from contact.packing import ContactLaw, Spheres
 from contact.packing import _jamming as J
 from contact.packing import _solver as S
-from contact.packing._contacts import triplets
+from contact.packing._contacts import nonlocal_sum, triplets
 from contact.packing._die import die_compaction, die_walls, random_packing
 
 
@@ -248,6 +248,30 @@ def _assert_nonlocal_equilibrium(result, spheres):
     _, P_law = corrected_contact(c.gamma + gamma_nl, c.coeffs, c.E_star)
     assert np.abs(P - P_law).max() <= 1e-8 * mean
     assert np.abs(gamma_nl[P > 0]).max() > 1e-3 * c.gamma[P > 0].max()  # a real correction
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_compiled_nonlocal_sum_is_eq_2_17(seed):
+    """The compiled sum of the nonlocal displacements equals Eq. 2.17 summed over the triplets,
+    for a mixture (per-particle E, nu) with forces of either sign (Newton iterates)."""
+    rng = np.random.default_rng(seed)
+    _, walls, spheres = _compressed(squeeze=0.95)
+    n = len(spheres)
+    s = Spheres(
+        spheres.position, spheres.radius, rng.uniform(1.0, 3.0, n), rng.uniform(0.2, 0.45, n)
+    )
+    c = S._System(s, walls, ContactLaw("nonlocal"), 0.5 * s.radius.min()).contacts(s.position)
+    P = rng.normal(size=len(c)) * (rng.uniform(size=len(c)) < 0.8)
+    t = triplets(c)
+    theta = np.arccos(t.cos_theta)
+    expected = np.bincount(
+        t.c, nonlocal_compliance(theta, s.E[t.k], s.nu[t.k], s.radius[t.k]) * P[t.o], len(c)
+    )
+    assert t.c.size > 2 * len(c) and (c.j < 0).any()  # pairs and walls on shared particles
+    np.testing.assert_allclose(
+        nonlocal_sum(c, P, s), expected, rtol=1e-10, atol=1e-12 * np.abs(expected).max()
+    )
 
 
 @settings(max_examples=50, deadline=None)
