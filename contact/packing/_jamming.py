@@ -639,12 +639,13 @@ def relax(
         ((N, 3), mm), called at every rebuild of the Verlet list.  The nonlocal solver holds
         the nonlocal displacements (Eq. 2.17) fixed this way (:mod:`._solver`).
     refresh : int
-        With ``shift``: call ``shift(x, i, j) -> (ps, ws, change)`` with the current centres
-        every ``refresh`` steps (0: ``shift(i, j)`` at the rebuilds only), continuing the
-        minimisation (FIRE velocities, L-BFGS pairs) across the update, so that the shifts
-        follow the state (damped dynamics of the nonlocal law).  It stops once the forces of
-        the shifts in use meet the tolerances and ``change``, the caller's measure of the
-        change of the shifts, is at most ``rel_tol``, or once the state is unjammed.
+        With ``shift``: call ``shift(x, i, j) -> (ps, ws, change, steps)`` with the current
+        centres after ``refresh`` steps and then after every ``steps`` steps it returns (0:
+        ``shift(i, j)`` at the rebuilds only), continuing the minimisation (FIRE velocities,
+        L-BFGS pairs) across the update, so that the shifts follow the state (damped dynamics
+        of the nonlocal law).  It stops once the forces of the shifts in use meet the
+        tolerances and ``change``, the caller's measure of the change of the shifts, is at
+        most ``rel_tol``, once the caller returns ``steps = 0``, or once the state is unjammed.
 
     Returns
     -------
@@ -665,17 +666,19 @@ def relax(
     # the state carried across rebuilds of the Verlet list, before the arguments both share
     carried = (S, Y, rho, pairs) if method == "lbfgs" else (v, state)
     minimise = _lbfgs if method == "lbfgs" else _fire
-    change = 0.0
+    change, chunk = 0.0, refresh
     while done < max_steps:
         i, j = _candidates(x, R, skin)
         if shift is None:
             ps, ws = np.zeros(i.shape[0]), np.zeros((x.shape[0], 3))
         elif refresh > 0:
-            ps, ws, change = shift(x, i, j)
+            ps, ws, change, chunk = shift(x, i, j)
+            if chunk <= 0:
+                break
         else:
             ps, ws = shift(i, j)
         ps, ws = np.ascontiguousarray(ps, dtype=float), np.ascontiguousarray(ws, dtype=float)
-        chunk = max_steps - done if shift is None or refresh <= 0 else refresh
+        chunk = max_steps - done if shift is None or refresh <= 0 else chunk
         steps, converged = minimise(
             x,
             *carried,

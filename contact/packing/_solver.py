@@ -600,6 +600,29 @@ PRECONDITIONER_SHIFT = 1e-4
 the physical size of steps along nearly floppy modes (particles held by tiny forces)."""
 
 
+FOLLOW_INTERVAL = 20
+"""FIRE steps between the first updates of the shifts that follow the state.  The shifts lag
+the state between updates, and a lag too long makes the dynamics oscillate: at N = 1000,
+every 100 steps a particle in the corner of the die and a punch kept oscillating (contact-law
+residual 1.5e-2 after 200,000 steps), while with 20 it settled to 1e-6 in 10,000 steps.  At
+relative density 0.86 every 20 steps also oscillated (residual 0.05-0.3 over 20,000 steps,
+thousands of contacts), every 5 steps settled: :func:`_following_shifts` halves the interval
+whenever the residual grows."""
+
+FOLLOW_TOL = 1e-3
+"""Contact-law residual (relative to the mean force) at which the damped dynamics hands over
+to the Newton iterations.  By then the rearrangements of the step are found; the last decades
+can be slow (at N = 1000, relative density 0.86, a mode of one punch contact decayed by 0.8
+per 100 updates) and cost far more than the Newton iterations that remove them."""
+
+FOLLOW_MIXING = 0.5
+"""Fraction of the change of the shifts applied at each update."""
+
+FOLLOW_STEPS = 20_000
+"""FIRE steps at most of the damped nonlocal dynamics (a step that has not settled by then is
+cut back instead)."""
+
+
 def _die_geometry(walls: list) -> tuple[float, float] | None:
     """(die radius, punch height) if ``walls`` are those of :func:`._die.die_walls`."""
     if len(walls) != 3:
@@ -624,6 +647,7 @@ def _fire_predictor(
     tol: float,
     start_tol: float = FIRE_TOL,
     coupled: _System | None = None,
+    follow_tol: float = FOLLOW_TOL,
 ):
     r"""Relax a Hertz step in a die by FIRE before Newton (the rearrangements of the step).
 
@@ -641,8 +665,9 @@ def _fire_predictor(
     FIRE minimises the shifted overlaps, the same energy of the one-term law; with curvature
     terms that is the predictor only, and Newton converges to the *n*-term equilibrium.  Given
     the nonlocal system ``coupled``, the shifts follow the state instead
-    (:func:`_following_shifts`, every :data:`FIRE_REFRESH` steps): damped dynamics of the
-    nonlocal law, which settles where both the forces and the shifts are at rest.
+    (:func:`_following_shifts`): damped dynamics of the nonlocal law, which settles where both
+    the forces and the shifts are at rest.  They stop once the contact-law residual is within
+    ``follow_tol`` (the rearrangements are found; Newton converges from there), or at rest.
     """
     s = system.spheres
     geometry = _die_geometry(system.walls)
@@ -659,7 +684,7 @@ def _fire_predictor(
     if coupled is None:
         shift = None if system.shift is None else _die_shift(system.shift, len(s))
     else:
-        shift = _following_shifts(coupled, system)
+        shift = _following_shifts(coupled, system, follow_tol)
     y, _ = relax(
         x,
         s.radius,
@@ -670,7 +695,7 @@ def _fire_predictor(
         zero=_TOUCH * R_min,
         method=PREDICTOR,
         shift=shift,
-        refresh=0 if coupled is None else FIRE_REFRESH,
+        refresh=0 if coupled is None else FOLLOW_INTERVAL,
     )
     contacts = system.contacts(y)
     if coupled is not None:
@@ -678,20 +703,6 @@ def _fire_predictor(
         P = _hertz_force(contacts.gamma + system.shift_on(contacts), contacts)
         system.set_shift(contacts, coupled.nonlocal_displacement(contacts, P))
     return y, contacts
-
-
-FIRE_REFRESH = 20
-"""FIRE steps between updates of the shifts that follow the state.  At N = 1000, with 100
-steps between updates, the dynamics of a particle in the corner of the die and a punch kept
-oscillating (contact-law residual 1.5e-2 after 200,000 steps); with 20 they settled to 1e-6
-in 10,000 steps."""
-
-FOLLOW_MIXING = 0.5
-"""Fraction of the change of the shifts applied at each update."""
-
-FOLLOW_STEPS = 20_000
-"""FIRE steps at most of the damped nonlocal dynamics (a step that has not settled by then is
-cut back instead)."""
 
 
 def _hertz_force(gamma: NDArray, contacts: Contacts) -> NDArray:
@@ -708,7 +719,7 @@ def _hertz_approach(P: NDArray, contacts: Contacts) -> NDArray:
     return A1 * np.cbrt((0.75 * P / (contacts.E_star * A1)) ** 2)
 
 
-def _following_shifts(coupled: _System, held: _System):
+def _following_shifts(coupled: _System, held: _System, follow_tol: float = FOLLOW_TOL):
     r"""Shifts for :func:`._jamming.relax` that follow the state (damped nonlocal dynamics).
 
     FIRE applies the one-term force :math:`P_c = P_1(\gamma_c + s_c)` of the shifts held in
@@ -719,11 +730,17 @@ def _following_shifts(coupled: _System, held: _System):
     the forces are those of the nonlocal *n*-term law in balance.  (For *n* = 1,
     :math:`s_c = \gamma_{\mathrm{NL},c}`.)  The change reported is the contact-law
     residual :math:`\max_c|P_c - P_n(\gamma_c + \gamma_{\mathrm{NL},c})|` relative to the
-    mean force (:func:`relative_residual`).
+    mean force (:func:`relative_residual`).  The FIRE steps to the next update start at
+    :data:`FOLLOW_INTERVAL` and halve whenever the residual exceeds twice the smallest seen
+    (the lag of the shifts drives an oscillation), at most once per :data:`FOLLOW_INTERVAL`
+    updates; the dynamics stops (0 steps) once both this residual and that of the force
+    balance are within ``follow_tol``.
     """
     n = held.N
+    interval, smallest, since = FOLLOW_INTERVAL, np.inf, 0
 
     def shifts(x, i, j):
+        nonlocal interval, smallest, since
         contacts = held.contacts(x)
         now = held.shift_on(contacts)
         P = _hertz_force(contacts.gamma + now, contacts)
@@ -732,7 +749,15 @@ def _following_shifts(coupled: _System, held: _System):
         target = np.where(Pn > 0.0, _hertz_approach(Pn, contacts), gamma_eff) - contacts.gamma
         held.set_shift(contacts, now + FOLLOW_MIXING * (target - now))
         change = relative_residual(np.zeros(1), P - Pn, P)
-        return (*_die_shift(held.shift, n)(i, j), change)
+        since += 1
+        if change > 2.0 * smallest and interval > 1 and since >= FOLLOW_INTERVAL:
+            interval, smallest, since = interval // 2, change, 0
+        smallest = min(smallest, change)
+        settled = change <= follow_tol
+        if settled:
+            balance = held.evaluate(x, None, contacts, False)
+            settled = relative_residual(balance["r"], None, balance["P"]) <= follow_tol
+        return (*_die_shift(held.shift, n)(i, j), change, 0 if settled else interval)
 
     return shifts
 

@@ -305,7 +305,7 @@ def test_damped_nonlocal_dynamics_settle_at_the_nonlocal_equilibrium(terms):
     x = spheres.position.copy()
     c = held.contacts(x)
     held.set_shift(c, np.zeros(len(c)))
-    y, c = S._fire_predictor(held, x, c, 1e-8, 0.0, coupled=coupled)
+    y, c = S._fire_predictor(held, x, c, 1e-8, 0.0, coupled=coupled, follow_tol=0.0)
     s = held.shift_on(c)
     P = S.evaluate_law(c.gamma + s, c)[1]
     mean = P[P > 0].mean()
