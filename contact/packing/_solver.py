@@ -607,13 +607,15 @@ every 100 steps a particle in the corner of the die and a punch kept oscillating
 residual 1.5e-2 after 200,000 steps), while with 20 it settled to 1e-6 in 10,000 steps.  At
 relative density 0.86 every 20 steps also oscillated (residual 0.05-0.3 over 20,000 steps,
 thousands of contacts), every 5 steps settled: :func:`_following_shifts` halves the interval
-whenever the residual grows."""
+whenever the residual stops falling."""
 
-FOLLOW_TOL = 1e-3
+FOLLOW_TOL = (1e-3, 1e-5)
 """Contact-law residual (relative to the mean force) at which the damped dynamics hands over
-to the Newton iterations.  By then the rearrangements of the step are found; the last decades
-can be slow (at N = 1000, relative density 0.86, a mode of one punch contact decayed by 0.8
-per 100 updates) and cost far more than the Newton iterations that remove them."""
+to the Newton iterations, and the tighter one to which it continues if they then fail.  By
+1e-3 the rearrangements of a step are usually found, and the last decades can be slow (at
+N = 1000, relative density 0.86, a mode of one punch contact decayed by 0.8 per 100 updates,
+far slower than the Newton iterations that remove it); at 0.67 the held-shift Newton
+iteration failed from 1e-3 and converged after the dynamics had gone further."""
 
 FOLLOW_MIXING = 0.5
 """Fraction of the change of the shifts applied at each update."""
@@ -647,7 +649,7 @@ def _fire_predictor(
     tol: float,
     start_tol: float = FIRE_TOL,
     coupled: _System | None = None,
-    follow_tol: float = FOLLOW_TOL,
+    follow_tol: float = FOLLOW_TOL[0],
 ):
     r"""Relax a Hertz step in a die by FIRE before Newton (the rearrangements of the step).
 
@@ -719,7 +721,7 @@ def _hertz_approach(P: NDArray, contacts: Contacts) -> NDArray:
     return A1 * np.cbrt((0.75 * P / (contacts.E_star * A1)) ** 2)
 
 
-def _following_shifts(coupled: _System, held: _System, follow_tol: float = FOLLOW_TOL):
+def _following_shifts(coupled: _System, held: _System, follow_tol: float = FOLLOW_TOL[0]):
     r"""Shifts for :func:`._jamming.relax` that follow the state (damped nonlocal dynamics).
 
     FIRE applies the one-term force :math:`P_c = P_1(\gamma_c + s_c)` of the shifts held in
@@ -731,10 +733,10 @@ def _following_shifts(coupled: _System, held: _System, follow_tol: float = FOLLO
     :math:`s_c = \gamma_{\mathrm{NL},c}`.)  The change reported is the contact-law
     residual :math:`\max_c|P_c - P_n(\gamma_c + \gamma_{\mathrm{NL},c})|` relative to the
     mean force (:func:`relative_residual`).  The FIRE steps to the next update start at
-    :data:`FOLLOW_INTERVAL` and halve whenever the residual exceeds twice the smallest seen
-    (the lag of the shifts drives an oscillation), at most once per :data:`FOLLOW_INTERVAL`
-    updates; the dynamics stops (0 steps) once both this residual and that of the force
-    balance are within ``follow_tol``.
+    :data:`FOLLOW_INTERVAL` and halve whenever :data:`FOLLOW_INTERVAL` updates have not
+    lowered the residual by a tenth (the lag of the shifts drives an oscillation); the
+    dynamics stops (0 steps) once both this residual and that of the force balance of the
+    one-term forces are within ``follow_tol``.
     """
     n = held.N
     interval, smallest, since = FOLLOW_INTERVAL, np.inf, 0
@@ -750,13 +752,14 @@ def _following_shifts(coupled: _System, held: _System, follow_tol: float = FOLLO
         held.set_shift(contacts, now + FOLLOW_MIXING * (target - now))
         change = relative_residual(np.zeros(1), P - Pn, P)
         since += 1
-        if change > 2.0 * smallest and interval > 1 and since >= FOLLOW_INTERVAL:
-            interval, smallest, since = interval // 2, change, 0
-        smallest = min(smallest, change)
+        if change < 0.9 * smallest:
+            smallest, since = change, 0
+        elif since >= FOLLOW_INTERVAL and interval > 1:
+            interval, since = interval // 2, 0
         settled = change <= follow_tol
-        if settled:
-            balance = held.evaluate(x, None, contacts, False)
-            settled = relative_residual(balance["r"], None, balance["P"]) <= follow_tol
+        if settled:  # and FIRE's forces, those of the one-term law, in balance
+            r = _force_balance(contacts, P, None, n, jacobian=False)[0]
+            settled = relative_residual(r, None, P) <= follow_tol
         return (*_die_shift(held.shift, n)(i, j), change, 0 if settled else interval)
 
     return shifts
@@ -1128,30 +1131,40 @@ def _nonlocal_fixed_point(
             # from rest (no shifts): first whether the walls leave the packing unloaded, an
             # equilibrium of every law (FIRE, which the followed shifts of tiny forces slow)
             x, contacts = _fire_predictor(inner, x, contacts, tol, FIXED_POINT_FIRE_TOL)
-        if not _unloaded(contacts, R_min):
-            x, contacts = _fire_predictor(
+        # the damped dynamics hands over to Newton at the first tolerance; if the held-shift
+        # Newton iteration then fails, the dynamics settles further from where it stopped
+        tolerances = FOLLOW_TOL if outer == 0 else FOLLOW_TOL[:1]
+        x_start, c_start = x, contacts
+        for attempt, follow_tol in enumerate(tolerances):
+            # a retry continues from where the dynamics stopped, not from Newton's iterate
+            x, contacts = (x_start, c_start) if attempt > 0 else (x, contacts)
+            if not _unloaded(contacts, R_min):
+                x_start, c_start = _fire_predictor(
+                    inner,
+                    x,
+                    contacts,
+                    tol,
+                    min(FIXED_POINT_FIRE_TOL, follow_tol),
+                    coupled=system if outer == 0 else None,
+                    follow_tol=follow_tol,
+                )
+                if outer == 0:
+                    s = inner.shift_on(c_start)
+            inner_tol = 1e-2 * (tol if not np.isfinite(res) else max(tol, res))
+            x, contacts, out, res_x, its, unloaded = _stationary_newton(
                 inner,
-                x,
-                contacts,
-                tol,
-                FIXED_POINT_FIRE_TOL,
-                coupled=system if outer == 0 else None,
+                x_start,
+                c_start,
+                solver,
+                tol=inner_tol,
+                max_iter=max_iter,
+                longest_move=longest_move,
+                R_min=R_min,
+                regularisation=regularisation,
             )
-            if outer == 0:
-                s = inner.shift_on(contacts)
-        inner_tol = 1e-2 * (tol if not np.isfinite(res) else max(tol, res))
-        x, contacts, out, res_x, its, unloaded = _stationary_newton(
-            inner,
-            x,
-            contacts,
-            solver,
-            tol=inner_tol,
-            max_iter=max_iter,
-            longest_move=longest_move,
-            R_min=R_min,
-            regularisation=regularisation,
-        )
-        iterations += its
+            iterations += its
+            if unloaded or res_x <= inner_tol:
+                break
         if unloaded:
             system.pairs, system.anchor = inner.pairs, inner.anchor
             return x, contacts, out, 0.0, iterations, True
