@@ -606,10 +606,19 @@ the state between updates, and a lag too long makes the dynamics oscillate: at N
 every 100 steps a particle in the corner of the die and a punch kept oscillating (contact-law
 residual 1.5e-2 after 200,000 steps), while with 20 it settled to 1e-6 in 10,000 steps.  At
 relative density 0.86 every 20 steps also oscillated (residual 0.05-0.3 over 20,000 steps,
-thousands of contacts), every 5 steps settled: :func:`_following_shifts` halves the interval
+thousands of contacts), every 5 steps settled: :class:`_UpdateInterval` halves the interval
 whenever the residual stops falling."""
 
-FOLLOW_TOL = (1e-3, 1e-5)
+FOLLOW_PATIENCE = 100
+"""Updates without a new low of the contact-law residual after which the interval halves.
+The rearrangements of a step near jamming also hold the residual on a plateau: at N = 10,000
+(relative density 0.65) a patience of 20 updates took the interval to one step, and the
+dynamics, 20 times as costly per FIRE step, had not settled after 8,000 updates."""
+
+FOLLOW_INTERVAL_MIN = 5
+"""Shortest interval between updates (the one that damped the oscillation at 0.86)."""
+
+FOLLOW_TOL = (1e-4, 1e-6)
 """Contact-law residual (relative to the mean force) at which the damped dynamics hands over
 to the Newton iterations, and the tighter one to which it continues if they then fail.  By
 1e-3 the rearrangements of a step are usually found, and the last decades can be slow (at
@@ -732,17 +741,14 @@ def _following_shifts(coupled: _System, held: _System, follow_tol: float = FOLLO
     the forces are those of the nonlocal *n*-term law in balance.  (For *n* = 1,
     :math:`s_c = \gamma_{\mathrm{NL},c}`.)  The change reported is the contact-law
     residual :math:`\max_c|P_c - P_n(\gamma_c + \gamma_{\mathrm{NL},c})|` relative to the
-    mean force (:func:`relative_residual`).  The FIRE steps to the next update start at
-    :data:`FOLLOW_INTERVAL` and halve whenever :data:`FOLLOW_INTERVAL` updates have not
-    lowered the residual by a tenth (the lag of the shifts drives an oscillation); the
-    dynamics stops (0 steps) once both this residual and that of the force balance of the
-    one-term forces are within ``follow_tol``.
+    mean force (:func:`relative_residual`); it sets the FIRE steps to the next update
+    (:class:`_UpdateInterval`).  The dynamics stops (0 steps) once both this residual and that
+    of the force balance of the one-term forces are within ``follow_tol``.
     """
     n = held.N
-    interval, smallest, since = FOLLOW_INTERVAL, np.inf, 0
+    interval = _UpdateInterval()
 
     def shifts(x, i, j):
-        nonlocal interval, smallest, since
         contacts = held.contacts(x)
         now = held.shift_on(contacts)
         P = _hertz_force(contacts.gamma + now, contacts)
@@ -751,18 +757,36 @@ def _following_shifts(coupled: _System, held: _System, follow_tol: float = FOLLO
         target = np.where(Pn > 0.0, _hertz_approach(Pn, contacts), gamma_eff) - contacts.gamma
         held.set_shift(contacts, now + FOLLOW_MIXING * (target - now))
         change = relative_residual(np.zeros(1), P - Pn, P)
-        since += 1
-        if change < 0.9 * smallest:
-            smallest, since = change, 0
-        elif since >= FOLLOW_INTERVAL and interval > 1:
-            interval, since = interval // 2, 0
+        steps = interval.after(change)
         settled = change <= follow_tol
         if settled:  # and FIRE's forces, those of the one-term law, in balance
             r = _force_balance(contacts, P, None, n, jacobian=False)[0]
             settled = relative_residual(r, None, P) <= follow_tol
-        return (*_die_shift(held.shift, n)(i, j), change, 0 if settled else interval)
+        return (*_die_shift(held.shift, n)(i, j), change, 0 if settled else steps)
 
     return shifts
+
+
+class _UpdateInterval:
+    """FIRE steps between updates of the followed shifts (:func:`_following_shifts`).
+
+    They start at :data:`FOLLOW_INTERVAL` and halve, down to :data:`FOLLOW_INTERVAL_MIN`,
+    whenever :data:`FOLLOW_PATIENCE` updates have not lowered the smallest residual seen by a
+    tenth: the lag of the shifts between updates drives an oscillation that a shorter lag
+    damps.
+    """
+
+    def __init__(self):
+        self.steps, self.smallest, self.since = FOLLOW_INTERVAL, np.inf, 0
+
+    def after(self, change: float) -> int:
+        """The steps to the next update, after an update with contact-law residual ``change``."""
+        self.since += 1
+        if change < 0.9 * self.smallest:
+            self.smallest, self.since = change, 0
+        elif self.since >= FOLLOW_PATIENCE and self.steps > FOLLOW_INTERVAL_MIN:
+            self.steps, self.since = max(FOLLOW_INTERVAL_MIN, self.steps // 2), 0
+        return self.steps
 
 
 def _die_shift(shift: tuple[NDArray, NDArray], n: int):
@@ -1113,12 +1137,69 @@ def _nonlocal_fixed_point(
         Best state found; ``out`` is the nonlocal evaluation there (forces in balance to the
         inner tolerance, ``r_law`` the contact-law residual).
     """
-    N3 = 3 * system.N
     inner = _held(system)
     s = np.zeros(len(contacts))
     if previous is not None:
         old = previous.contacts
         s = _carry_forces(old, previous.gamma_eff - old.gamma, contacts)
+    inner.set_shift(contacts, s)
+    if previous is None or previous.unloaded:
+        # from rest (no shifts): first whether the walls leave the packing unloaded, an
+        # equilibrium of every law (FIRE, which the followed shifts of tiny forces slow)
+        x, contacts = _fire_predictor(inner, x, contacts, tol, FIXED_POINT_FIRE_TOL)
+    best, iterations = None, 0
+    options = dict(
+        tol=tol,
+        max_iter=max_iter,
+        longest_move=longest_move,
+        R_min=R_min,
+        regularisation=regularisation,
+    )
+    # the damped dynamics hands over at the first tolerance; if the fixed point then fails,
+    # the dynamics continues from where it stopped to the next
+    for follow_tol in FOLLOW_TOL:
+        if not _unloaded(contacts, R_min):
+            x, contacts = _fire_predictor(
+                inner,
+                x,
+                contacts,
+                tol,
+                min(FIXED_POINT_FIRE_TOL, follow_tol),
+                coupled=system,
+                follow_tol=follow_tol,
+            )
+        settled = (x, contacts, inner.shift)
+        found, its = _fixed_point(inner, system, x, contacts, solver, **options)
+        iterations += its
+        if best is None or found[3] < best[3]:
+            best = found
+        if found[5] or found[3] <= tol:
+            break
+        x, contacts, inner.shift = settled
+    system.pairs, system.anchor = inner.pairs, inner.anchor
+    return (*best[:4], iterations, best[5])
+
+
+def _fixed_point(
+    inner: _System,
+    system: _System,
+    x: NDArray,
+    contacts: Contacts,
+    solver: LinearSolver,
+    *,
+    tol: float,
+    max_iter: int,
+    longest_move: float,
+    R_min: float,
+    regularisation: float,
+):
+    """Anderson-accelerated fixed point of the held shifts of ``inner`` from their values now.
+
+    Returns ``((x, contacts, out, residual, iterations, unloaded), iterations)``: the best
+    iterate (:func:`_nonlocal_fixed_point`) and the inner Newton iterations spent.
+    """
+    N3 = 3 * system.N
+    s = inner.shift_on(contacts)
     res = np.inf
     best, best_res, best_iteration = None, np.inf, 0
     keys = contacts.key
@@ -1127,47 +1208,23 @@ def _nonlocal_fixed_point(
     iterations = 0
     for outer in range(FIXED_POINT_ITERATIONS):
         inner.set_shift(contacts, s)
-        if outer == 0 and (previous is None or previous.unloaded):
-            # from rest (no shifts): first whether the walls leave the packing unloaded, an
-            # equilibrium of every law (FIRE, which the followed shifts of tiny forces slow)
+        if outer > 0 and not _unloaded(contacts, R_min):
             x, contacts = _fire_predictor(inner, x, contacts, tol, FIXED_POINT_FIRE_TOL)
-        # the damped dynamics hands over to Newton at the first tolerance; if the held-shift
-        # Newton iteration then fails, the dynamics settles further from where it stopped
-        tolerances = FOLLOW_TOL if outer == 0 else FOLLOW_TOL[:1]
-        x_start, c_start = x, contacts
-        for attempt, follow_tol in enumerate(tolerances):
-            # a retry continues from where the dynamics stopped, not from Newton's iterate
-            x, contacts = (x_start, c_start) if attempt > 0 else (x, contacts)
-            if not _unloaded(contacts, R_min):
-                x_start, c_start = _fire_predictor(
-                    inner,
-                    x,
-                    contacts,
-                    tol,
-                    min(FIXED_POINT_FIRE_TOL, follow_tol),
-                    coupled=system if outer == 0 else None,
-                    follow_tol=follow_tol,
-                )
-                if outer == 0:
-                    s = inner.shift_on(c_start)
-            inner_tol = 1e-2 * (tol if not np.isfinite(res) else max(tol, res))
-            x, contacts, out, res_x, its, unloaded = _stationary_newton(
-                inner,
-                x_start,
-                c_start,
-                solver,
-                tol=inner_tol,
-                max_iter=max_iter,
-                longest_move=longest_move,
-                R_min=R_min,
-                regularisation=regularisation,
-            )
-            iterations += its
-            if unloaded or res_x <= inner_tol:
-                break
+        inner_tol = 1e-2 * (tol if not np.isfinite(res) else max(tol, res))
+        x, contacts, out, res_x, its, unloaded = _stationary_newton(
+            inner,
+            x,
+            contacts,
+            solver,
+            tol=inner_tol,
+            max_iter=max_iter,
+            longest_move=longest_move,
+            R_min=R_min,
+            regularisation=regularisation,
+        )
+        iterations += its
         if unloaded:
-            system.pairs, system.anchor = inner.pairs, inner.anchor
-            return x, contacts, out, 0.0, iterations, True
+            return (x, contacts, out, 0.0, iterations, True), iterations
         s_in = inner.shift_on(contacts)
         full = system.evaluate(x, out["P"], contacts, False)
         res = relative_residual(full["r"][:N3], full["r_law"], full["P"])
@@ -1195,17 +1252,10 @@ def _nonlocal_fixed_point(
             dS = np.diff(np.array(shifts), axis=0).T
             weights = np.linalg.lstsq(dF, f, rcond=None)[0]
             s = s - (dS + dF) @ weights
-    system.pairs, system.anchor = inner.pairs, inner.anchor
     if best is None:  # the first inner solve failed: no iterate of the fixed point
-        best = (
-            x,
-            contacts,
-            system.evaluate(x, out["P"], contacts, False),
-            np.inf,
-            iterations,
-            False,
-        )
-    return best
+        full = system.evaluate(x, out["P"], contacts, False)
+        best = (x, contacts, full, np.inf, iterations, False)
+    return best, iterations
 
 
 def _rattlers(contacts: Contacts, k: NDArray, n: int) -> NDArray:

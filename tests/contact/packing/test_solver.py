@@ -324,3 +324,37 @@ def test_damped_nonlocal_dynamics_settle_at_the_nonlocal_equilibrium(terms):
     np.add.at(net, c.j[pair], P[pair, None] * c.n[pair])
     assert np.abs(net).max() <= 1e-4 * mean
     assert np.abs(gamma_nl[P > 0]).max() > 1e-3 * c.gamma[P > 0].max()  # a real correction
+
+
+def test_update_interval_halves_only_while_the_residual_stops_falling():
+    """The interval of the followed shifts stays while the residual falls and halves, down to
+    FOLLOW_INTERVAL_MIN, for every FOLLOW_PATIENCE updates without a new low (an oscillation)."""
+    falling = S._UpdateInterval()
+    assert {falling.after(0.5**k) for k in range(500)} == {S.FOLLOW_INTERVAL}
+    stalled = S._UpdateInterval()
+    wait = S.FOLLOW_PATIENCE
+    steps = [stalled.after(0.1 * (1.0 + 0.5 * (k % 2))) for k in range(6 * wait + 1)]
+    assert steps[:wait] == [S.FOLLOW_INTERVAL] * wait
+    assert steps[wait] == S.FOLLOW_INTERVAL // 2  # PATIENCE updates after the first low
+    assert steps[-1] == min(steps) == S.FOLLOW_INTERVAL_MIN
+    again = S._UpdateInterval()
+    for _ in range(wait + 1):
+        again.after(0.1)
+    assert again.after(0.01) == S.FOLLOW_INTERVAL // 2  # a new low keeps the shorter lag
+
+
+@pytest.mark.parametrize("seed", [3, 5])
+def test_nonlocal_die_compaction_reaches_relative_density_0_9(seed):
+    """The corrected nonlocal law (4 terms, a') compacts a small packing to 0.9, every load
+    step converged without a cut-back below the programme (the target of issue 6 in small)."""
+    packing = random_packing(40, seed=seed)
+    ds = die_compaction(
+        packing,
+        ContactLaw("nonlocal", 4, True),
+        target_density=0.9,
+        loading_steps=6,
+        unloading_steps=0,
+    )
+    assert ds.relative_density.values[-1] == pytest.approx(0.9)
+    assert np.all(ds.residual.values <= 1e-8)
+    assert np.all(np.diff(ds.punch_pressure_MPa.values) > 0)
