@@ -21,7 +21,12 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from contact.curvature import contact_force, contact_radius, curvature_coefficients
+from contact.curvature import (
+    contact_force,
+    contact_radius,
+    curvature_coefficients,
+    four_term_contact,
+)
 from contact.hertz import effective_modulus
 from contact.impingement import is_impinged
 from contact.nonlocal_contact import nonlocal_compliance
@@ -203,8 +208,13 @@ def evaluate_law(gamma_eff: NDArray, contacts: Contacts) -> tuple[NDArray, NDArr
               \frac{4E^*\sum_k k\mathbb{A}_k a^{2k}/(2k-1)}{\sum_k 2k\mathbb{A}_k a^{2k-1}/(2k-1)}
               = 2E^*a
 
-    for every *n*, the classical stiffness of a frictionless axisymmetric contact.
+    for every *n*, the classical stiffness of a frictionless axisymmetric contact.  Four terms
+    are evaluated by the compiled :func:`contact.curvature.four_term_contact` (the same root,
+    to round-off, three times faster than the radicals).
     """
+    if contacts.coeffs.shape[1] == 4:
+        a, P = four_term_contact(gamma_eff, *contacts.coeffs.T, contacts.E_star)
+        return a, P, 2.0 * contacts.E_star * a
     a = contact_radius(gamma_eff, contacts.coeffs)
     P = contact_force(a, contacts.coeffs, contacts.E_star)
     return a, P, 2.0 * contacts.E_star * a
