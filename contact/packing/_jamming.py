@@ -608,7 +608,7 @@ def relax(
     method: str = "fire",
     memory: int = 5,
     shift=None,
-    refresh: int = 0,
+    follow: bool = False,
 ) -> tuple[NDArray, float]:
     """Minimise the overlap energy *U* from ``x`` (FIRE or L-BFGS over a Verlet list).
 
@@ -638,14 +638,15 @@ def relax(
         ``j`` ((M,), mm) and of every particle with the die, the bottom and the top punch
         ((N, 3), mm), called at every rebuild of the Verlet list.  The nonlocal solver holds
         the nonlocal displacements (Eq. 2.17) fixed this way (:mod:`._solver`).
-    refresh : int
+    follow : bool
         With ``shift``: call ``shift(x, i, j) -> (ps, ws, change, steps)`` with the current
-        centres after ``refresh`` steps and then after every ``steps`` steps it returns (0:
-        ``shift(i, j)`` at the rebuilds only), continuing the minimisation (FIRE velocities,
-        L-BFGS pairs) across the update, so that the shifts follow the state (damped dynamics
-        of the nonlocal law).  It stops once the forces of the shifts in use meet the
-        tolerances and ``change``, the caller's measure of the change of the shifts, is at
-        most ``rel_tol``, once the caller returns ``steps = 0``, or once the state is unjammed.
+        centres at the start and then after every ``steps`` steps it returned (without
+        ``follow``: ``shift(i, j)`` at the rebuilds only), continuing the minimisation (FIRE
+        velocities, L-BFGS pairs) across the update, so that the shifts follow the state
+        (damped dynamics of the nonlocal law).  It stops once the forces of the shifts in use
+        meet the tolerances and ``change``, the caller's measure of the change of the shifts,
+        is at most ``rel_tol``, once the caller returns ``steps = 0``, or once the state is
+        unjammed.
 
     Returns
     -------
@@ -666,19 +667,19 @@ def relax(
     # the state carried across rebuilds of the Verlet list, before the arguments both share
     carried = (S, Y, rho, pairs) if method == "lbfgs" else (v, state)
     minimise = _lbfgs if method == "lbfgs" else _fire
-    change, chunk = 0.0, refresh
+    change, chunk = 0.0, max_steps
     while done < max_steps:
         i, j = _candidates(x, R, skin)
         if shift is None:
             ps, ws = np.zeros(i.shape[0]), np.zeros((x.shape[0], 3))
-        elif refresh > 0:
+        elif follow:
             ps, ws, change, chunk = shift(x, i, j)
             if chunk <= 0:
                 break
         else:
             ps, ws = shift(i, j)
         ps, ws = np.ascontiguousarray(ps, dtype=float), np.ascontiguousarray(ws, dtype=float)
-        chunk = max_steps - done if shift is None or refresh <= 0 else chunk
+        chunk = chunk if shift is not None and follow else max_steps - done
         steps, converged = minimise(
             x,
             *carried,

@@ -706,7 +706,7 @@ def _fire_predictor(
         zero=_TOUCH * R_min,
         method=PREDICTOR,
         shift=shift,
-        refresh=0 if coupled is None else FOLLOW_INTERVAL,
+        follow=coupled is not None,
     )
     contacts = system.contacts(y)
     if coupled is not None:
@@ -1107,18 +1107,22 @@ def _nonlocal_fixed_point(
 
     1. The rearrangements of the step are found first by damped dynamics of the nonlocal law
        (FIRE with shifts that follow the state, :func:`_fire_predictor` with ``coupled``),
-       when the start is off balance by more than :data:`FIXED_POINT_FIRE_TOL`.  Energy
+       to the first contact-law and force residual of :data:`FOLLOW_TOL`.  Energy
        minimisation with the shifts held is not enough: the nonlocal equilibrium can be a
        saddle of the held-shift energy (at N = 1000 the trust-region minimiser, started
        0.98e-6 from it, left it and stalled at 5e-2), and iterating held-shift minimisations
        stagnated at residuals of 5e-2 as every minimisation found another rearrangement.
-    2. The held-shift problem is then solved to its nearest stationary point by Newton
+    2. From there the held-shift problem is solved to its nearest stationary point by Newton
        iterations (:func:`_stationary_newton`: MINRES, preconditioned by sparse LU for small
        systems and multigrid at scale), and the map :math:`s \mapsto
        \gamma_\mathrm{NL}(\mathbf{x}(s), \mathbf{P}(s))` is iterated to its fixed point
-       with Anderson acceleration (Walker & Ni 2011, depth :data:`ANDERSON_DEPTH`).  Later
-       iterations that start off balance by more than :data:`FIXED_POINT_FIRE_TOL` are
-       relaxed by FIRE with the shifts held.
+       with Anderson acceleration (Walker & Ni 2011, depth :data:`ANDERSON_DEPTH`;
+       :func:`_fixed_point`).  Later iterations that start off balance by more than
+       :data:`FIXED_POINT_FIRE_TOL` are relaxed by FIRE with the shifts held.
+    3. If that fixed point fails, the dynamics continues from where it had stopped to the
+       next, tighter tolerance of :data:`FOLLOW_TOL`, and step 2 starts again from there: a
+       plain fixed-point step from a state still 3.5e-4 off could close 30 more contacts and
+       land 0.3 off (N = 1000, relative density 0.67).
 
     At the fixed point both the force balance and the contact law
     :math:`g_c = P_c - P_n(\gamma_c + \gamma_{\mathrm{NL},c}) = 0` hold: the converged state
