@@ -668,16 +668,24 @@ def relax(
     carried = (S, Y, rho, pairs) if method == "lbfgs" else (v, state)
     minimise = _lbfgs if method == "lbfgs" else _fire
     change, chunk = 0.0, max_steps
+    built, moved = None, 0.0
     while done < max_steps:
-        i, j = _candidates(x, R, skin)
-        if shift is None:
-            ps, ws = np.zeros(i.shape[0]), np.zeros((x.shape[0], 3))
-        elif follow:
+        # the Verlet list holds while no particle has moved by a quarter of the skin since it
+        # was built (a particle may then move by the rest of half the skin); followed shifts
+        # return after a few steps, far more often than the list needs a rebuild
+        if built is not None:
+            moved = float(np.sqrt(np.max(np.sum((x - built) ** 2, axis=1), initial=0.0)))
+        if built is None or moved >= 0.25 * skin:
+            i, j = _candidates(x, R, skin)
+            built, moved = x.copy(), 0.0
+            if shift is None:
+                ps, ws = np.zeros(i.shape[0]), np.zeros((x.shape[0], 3))
+            elif not follow:
+                ps, ws = shift(i, j)
+        if follow and shift is not None:
             ps, ws, change, chunk = shift(x, i, j)
             if chunk <= 0:
                 break
-        else:
-            ps, ws = shift(i, j)
         ps, ws = np.ascontiguousarray(ps, dtype=float), np.ascontiguousarray(ws, dtype=float)
         chunk = chunk if shift is not None and follow else max_steps - done
         steps, converged = minimise(
@@ -691,7 +699,7 @@ def relax(
             ps,
             ws,
             f_tol,
-            0.5 * skin,
+            0.5 * skin - moved,
             min(chunk, max_steps - done),
             rel_tol,
             zero,
