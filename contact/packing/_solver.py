@@ -276,15 +276,17 @@ class _System:
         s.position = x
         return detect_contacts(s, self.walls, self.law.terms, self.margin, self.pairs)
 
-    def nonlocal_displacement(self, contacts: Contacts, P: NDArray, jacobian: bool = False):
-        r""":math:`\gamma_{\mathrm{NL},c} = \sum_o P_o/n^\mathrm{NL}(\theta_{co})` (Eq. 2.17).
+    def nonlocal_displacement(self, contacts: Contacts, P: NDArray) -> NDArray:
+        r""":math:`\gamma_{\mathrm{NL},c} = \sum_o P_o/n^\mathrm{NL}(\theta_{co})` (Eq. 2.17)."""
+        return nonlocal_sum(contacts, P, self.spheres)
 
-        Returns ``gamma_nl``; with ``jacobian``, ``(gamma_nl, triplets, compliance, slope)``
-        (:func:`._contacts.compliance_and_slope`) for the derivatives.
+    def nonlocal_terms(self, contacts: Contacts, P: NDArray):
+        """:meth:`nonlocal_displacement` with the terms of its derivatives.
+
+        Returns ``(gamma_nl, triplets, compliance, slope)``
+        (:func:`._contacts.compliance_and_slope`).
         """
         s = self.spheres
-        if not jacobian:
-            return nonlocal_sum(contacts, P, s)
         t = triplets(contacts)
         comp, slope = compliance_and_slope(t.cos_theta, s.E[t.k], s.nu[t.k], s.radius[t.k])
         return np.bincount(t.c, comp * P[t.o], minlength=len(contacts)), t, comp, slope
@@ -320,28 +322,20 @@ class _System:
                 out["k"] = k
             return out
         C = len(contacts)
-        if not jacobian:
-            gamma_eff = contacts.gamma + self.nonlocal_displacement(contacts, P)
-            a, Pn, _ = evaluate_law(gamma_eff, contacts)
-            r_x = _force_balance(contacts, P, None, self.N, geometric, jacobian=False)[0]
-            g = P - Pn
-            return {
-                "r": np.concatenate([r_x, g]),
-                "r_law": g,
-                "P": P,
-                "a": a,
-                "gamma_eff": gamma_eff,
-            }
-        gamma_nl, t, comp, slope = self.nonlocal_displacement(contacts, P, jacobian=True)
+        if jacobian:
+            gamma_nl, t, comp, slope = self.nonlocal_terms(contacts, P)
+        else:
+            gamma_nl = self.nonlocal_displacement(contacts, P)
         gamma_eff = contacts.gamma + gamma_nl
         a, Pn, k = evaluate_law(gamma_eff, contacts)
-        r_x, (rows, cols, vals), (ec, ek, es, n) = _force_balance(
-            contacts, P, None, self.N, geometric
+        r_x, blocks, (ec, ek, es, n) = _force_balance(
+            contacts, P, None, self.N, geometric, jacobian
         )
         g = P - Pn
         out = {"r": np.concatenate([r_x, g]), "r_law": g, "P": P, "a": a, "gamma_eff": gamma_eff}
         if not jacobian:
             return out
+        rows, cols, vals = blocks
         out["k"] = k
         # dr_x/dP: column c holds -s n at the rows of particle k
         rows_xp = (3 * ek[:, None] + np.arange(3)).ravel()
@@ -619,12 +613,13 @@ FOLLOW_INTERVAL_MIN = 5
 """Shortest interval between updates (the one that damped the oscillation at 0.86)."""
 
 FOLLOW_TOL = (1e-4, 1e-6)
-"""Contact-law residual (relative to the mean force) at which the damped dynamics hands over
-to the Newton iterations, and the tighter one to which it continues if they then fail.  By
-1e-3 the rearrangements of a step are usually found, and the last decades can be slow (at
-N = 1000, relative density 0.86, a mode of one punch contact decayed by 0.8 per 100 updates,
-far slower than the Newton iterations that remove it); at 0.67 the held-shift Newton
-iteration failed from 1e-3 and converged after the dynamics had gone further."""
+"""Contact-law and force residual (relative to the mean force) at which the damped dynamics
+hands over to the Newton iterations, and the tighter one to which it continues if the fixed
+point then fails.  By the first the rearrangements of a step are usually found, and the last
+decades can be slow (at N = 1000, relative density 0.86, a mode of one punch contact decayed
+by 0.8 per 100 updates, far slower than the Newton iterations that remove it); at 0.67 the
+fixed point failed from 1e-4 (and from 1e-3) and converged after the dynamics had gone on to
+1e-6."""
 
 FOLLOW_MIXING = 0.5
 """Fraction of the change of the shifts applied at each update."""
@@ -1173,8 +1168,8 @@ def _nonlocal_fixed_point(
                 follow_tol=follow_tol,
             )
         settled = (x, contacts, inner.shift)
-        found, its = _fixed_point(inner, system, x, contacts, solver, **options)
-        iterations += its
+        found = _fixed_point(inner, system, x, contacts, solver, **options)
+        iterations += found[4]
         if best is None or found[3] < best[3]:
             best = found
         if found[5] or found[3] <= tol:
@@ -1199,8 +1194,8 @@ def _fixed_point(
 ):
     """Anderson-accelerated fixed point of the held shifts of ``inner`` from their values now.
 
-    Returns ``((x, contacts, out, residual, iterations, unloaded), iterations)``: the best
-    iterate (:func:`_nonlocal_fixed_point`) and the inner Newton iterations spent.
+    Returns ``(x, contacts, out, residual, iterations, unloaded)``: the best iterate
+    (:func:`_nonlocal_fixed_point`), with the inner Newton iterations spent in all.
     """
     N3 = 3 * system.N
     s = inner.shift_on(contacts)
@@ -1228,7 +1223,7 @@ def _fixed_point(
         )
         iterations += its
         if unloaded:
-            return (x, contacts, out, 0.0, iterations, True), iterations
+            return x, contacts, out, 0.0, iterations, True
         s_in = inner.shift_on(contacts)
         full = system.evaluate(x, out["P"], contacts, False)
         res = relative_residual(full["r"][:N3], full["r_law"], full["P"])
@@ -1259,7 +1254,7 @@ def _fixed_point(
     if best is None:  # the first inner solve failed: no iterate of the fixed point
         full = system.evaluate(x, out["P"], contacts, False)
         best = (x, contacts, full, np.inf, iterations, False)
-    return best, iterations
+    return (*best[:4], iterations, best[5])
 
 
 def _rattlers(contacts: Contacts, k: NDArray, n: int) -> NDArray:

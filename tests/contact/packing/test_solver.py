@@ -346,7 +346,7 @@ def test_update_interval_halves_only_while_the_residual_stops_falling():
 @pytest.mark.parametrize("seed", [3, 5])
 def test_nonlocal_die_compaction_reaches_relative_density_0_9(seed):
     """The corrected nonlocal law (4 terms, a') compacts a small packing to 0.9, every load
-    step converged without a cut-back below the programme (the target of issue 6 in small)."""
+    step converged to tolerance (the target of issue 6 in small)."""
     packing = random_packing(40, seed=seed)
     ds = die_compaction(
         packing,
