@@ -43,6 +43,7 @@ __all__ = [
     "evaluate_law",
     "impinged_pairs",
     "nonlocal_sum",
+    "refresh_geometry",
     "triplets",
 ]
 
@@ -134,34 +135,21 @@ def detect_contacts(
     """
     x, R = spheres.position, spheres.radius
     i_p, j_p = _pairs(spheres, margin) if pairs is None else pairs
-    dvec = x[j_p] - x[i_p]
-    d = np.linalg.norm(dvec, axis=1)
-    parts = [(i_p, j_p, -np.ones_like(i_p), np.full(i_p.shape, PAIR), dvec / d[:, None], d)]
-    gamma = [R[i_p] + R[j_p] - d]
+    parts = [(i_p, j_p, -np.ones_like(i_p), np.full(i_p.shape, PAIR))]
     for w, wall in enumerate(walls):
         if isinstance(wall, Plane):
-            dist = (x - wall.point) @ wall.normal
-            near = np.flatnonzero(dist < R + margin)
-            n = np.broadcast_to(-wall.normal, (near.size, 3))
-            dd = np.full(near.size, np.inf)
-            g = R[near] - dist[near]
+            near = np.flatnonzero((x - wall.point) @ wall.normal < R + margin)
             kind = PLANE
         elif isinstance(wall, CylindricalDie):
-            rho = x[:, :2] - wall.centre
-            r = np.linalg.norm(rho, axis=1)
+            r = np.linalg.norm(x[:, :2] - wall.centre, axis=1)
             near = np.flatnonzero(R + r > wall.radius - margin)
-            n = np.zeros((near.size, 3))
-            n[:, :2] = rho[near] / np.maximum(r[near], 1e-300)[:, None]
-            dd = r[near]
-            g = R[near] + r[near] - wall.radius
             kind = CYLINDER
         else:
             raise TypeError(f"unknown wall type {type(wall).__name__}")
         parts.append(
-            (near, -np.ones_like(near), np.full(near.shape, w), np.full(near.shape, kind), n, dd)
+            (near, -np.ones_like(near), np.full(near.shape, w), np.full(near.shape, kind))
         )
-        gamma.append(g)
-    i, j, wall_idx, kind, n, d = (np.concatenate(p) for p in zip(*parts, strict=True))
+    i, j, wall_idx, kind = (np.concatenate(p) for p in zip(*parts, strict=True))
     i, j, wall_idx, kind = (a.astype(np.int64) for a in (i, j, wall_idx, kind))
     E, nu = spheres.E, spheres.nu
     is_pair = j >= 0
@@ -172,17 +160,81 @@ def detect_contacts(
         effective_modulus(E[i], nu[i], np.inf, 0.0),
     )
     R2 = np.where(is_pair, R[jj], np.inf)
-    return Contacts(
+    C = i.shape[0]
+    contacts = Contacts(
         i=i,
         j=j,
         wall=wall_idx,
         kind=kind,
-        n=np.ascontiguousarray(n, dtype=float).reshape(-1, 3),
-        d=d,
-        gamma=np.concatenate(gamma),
+        n=np.zeros((C, 3)),
+        d=np.zeros(C),
+        gamma=np.zeros(C),
         E_star=E_star,
         coeffs=curvature_coefficients(R[i], R2, terms).reshape(-1, terms),
     )
+    refresh_geometry(contacts, x, R, walls)
+    return contacts
+
+
+def refresh_geometry(contacts: Contacts, x: NDArray, R: NDArray, walls: list) -> None:
+    """Normals, turning lengths and approaches of ``contacts`` at centres ``x``, in place.
+
+    The contacts stay those of the structure given (a fixed candidate list whose approaches
+    change as the particles move, e.g. in the damped dynamics of the solver).
+    """
+    W = len(walls)
+    points, normals = np.zeros((W, 3)), np.zeros((W, 3))
+    centres, radii = np.zeros((W, 2)), np.zeros(W)
+    for w, wall in enumerate(walls):
+        if isinstance(wall, Plane):
+            points[w], normals[w] = wall.point, wall.normal
+        else:
+            centres[w], radii[w] = wall.centre, wall.radius
+    _geometry(
+        np.ascontiguousarray(x, dtype=float),
+        R,
+        contacts.i,
+        contacts.j,
+        contacts.wall,
+        contacts.kind,
+        points,
+        normals,
+        centres,
+        radii,
+        contacts.n,
+        contacts.d,
+        contacts.gamma,
+    )
+
+
+@numba.njit(cache=True)
+def _geometry(x, R, i, j, wall, kind, points, normals, centres, radii, n, d, gamma):
+    """Kernel of :func:`refresh_geometry` (the conventions of the module docstring)."""
+    for c in range(i.shape[0]):
+        a = i[c]
+        if kind[c] == PAIR:
+            b = j[c]
+            v0, v1, v2 = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
+            dist = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+            n[c, 0], n[c, 1], n[c, 2] = v0 / dist, v1 / dist, v2 / dist
+            d[c] = dist
+            gamma[c] = R[a] + R[b] - dist
+        elif kind[c] == PLANE:
+            w = wall[c]
+            dist = 0.0
+            for k in range(3):
+                dist += (x[a, k] - points[w, k]) * normals[w, k]
+                n[c, k] = -normals[w, k]
+            d[c] = np.inf
+            gamma[c] = R[a] - dist
+        else:
+            w = wall[c]
+            r0, r1 = x[a, 0] - centres[w, 0], x[a, 1] - centres[w, 1]
+            r = np.sqrt(r0 * r0 + r1 * r1)
+            q = max(r, 1e-300)
+            n[c, 0], n[c, 1], n[c, 2] = r0 / q, r1 / q, 0.0
+            d[c] = r
+            gamma[c] = R[a] + r - radii[w]
 
 
 def evaluate_law(gamma_eff: NDArray, contacts: Contacts) -> tuple[NDArray, NDArray, NDArray]:
@@ -212,12 +264,17 @@ def evaluate_law(gamma_eff: NDArray, contacts: Contacts) -> tuple[NDArray, NDArr
     are evaluated by the compiled :func:`contact.curvature.four_term_contact` (the same root,
     to round-off, three times faster than the radicals).
     """
-    if contacts.coeffs.shape[1] == 4:
-        a, P = four_term_contact(gamma_eff, *contacts.coeffs.T, contacts.E_star)
-        return a, P, 2.0 * contacts.E_star * a
-    a = contact_radius(gamma_eff, contacts.coeffs)
-    P = contact_force(a, contacts.coeffs, contacts.E_star)
-    return a, P, 2.0 * contacts.E_star * a
+    return law_at(gamma_eff, contacts.coeffs, contacts.E_star)
+
+
+def law_at(gamma_eff: NDArray, coeffs: NDArray, E_star: NDArray):
+    """:func:`evaluate_law` for curvature sums ``coeffs`` (C, n) and moduli ``E_star`` (C,)."""
+    if coeffs.shape[1] == 4:
+        a, P = four_term_contact(gamma_eff, *coeffs.T, E_star)
+        return a, P, 2.0 * E_star * a
+    a = contact_radius(gamma_eff, coeffs)
+    P = contact_force(a, coeffs, E_star)
+    return a, P, 2.0 * E_star * a
 
 
 @dataclass
@@ -281,13 +338,16 @@ def triplets(contacts: Contacts, active: NDArray | None = None) -> Triplets:
     return Triplets(c, o, ends_k[first], sc, so, np.clip(cos_theta, -1.0, 1.0))
 
 
-def nonlocal_sum(contacts: Contacts, P: NDArray, spheres: Spheres) -> NDArray:
+def nonlocal_sum(
+    contacts: Contacts, P: NDArray, spheres: Spheres, which: NDArray | None = None
+) -> NDArray:
     r""":math:`\gamma_{\mathrm{NL},c} = \sum_o P_o/n^\mathrm{NL}(\theta_{co})` over the
     triplets of ``contacts`` (Eqs 1.4, 2.17-2.18), without building them.
 
     The same sum as ``bincount(t.c, compliance * P[t.o])`` over :func:`triplets` with
     :func:`compliance_and_slope`, by a compiled loop over the contacts of each particle: the
-    damped nonlocal dynamics of the solver evaluates it every few FIRE steps.
+    damped nonlocal dynamics of the solver evaluates it every few FIRE steps.  Only the
+    contacts ``which`` (indices; default all) are summed, the others are 0.
     """
     out = np.zeros(len(contacts))
     _nonlocal_sum(
@@ -298,32 +358,38 @@ def nonlocal_sum(contacts: Contacts, P: NDArray, spheres: Spheres) -> NDArray:
         spheres.E,
         spheres.nu,
         spheres.radius,
+        np.arange(len(contacts)) if which is None else np.asarray(which, np.int64),
         out,
     )
     return out
 
 
-@numba.njit(cache=True)
-def _nonlocal_sum(i, j, n, P, E, nu, R, out):
+@numba.njit(cache=True, parallel=True)
+def _nonlocal_sum(i, j, n, P, E, nu, R, which, out):
     """Kernel of :func:`nonlocal_sum`: contacts listed per particle, then summed per contact."""
     N, C = R.shape[0], i.shape[0]
+    # the loaded contacts of every particle (the others add nothing to the sums)
     start = np.zeros(N + 1, np.int64)
     for c in range(C):
-        start[i[c] + 1] += 1
-        if j[c] >= 0:
-            start[j[c] + 1] += 1
+        if P[c] != 0.0:
+            start[i[c] + 1] += 1
+            if j[c] >= 0:
+                start[j[c] + 1] += 1
     for k in range(N):
         start[k + 1] += start[k]
     fill = start[:-1].copy()
     member = np.empty(start[N], np.int64)
     sign = np.empty(start[N])
     for c in range(C):
+        if P[c] == 0.0:
+            continue
         member[fill[i[c]]], sign[fill[i[c]]] = c, 1.0
         fill[i[c]] += 1
         if j[c] >= 0:
             member[fill[j[c]]], sign[fill[j[c]]] = c, -1.0
             fill[j[c]] += 1
-    for c in range(C):
+    for w in numba.prange(which.shape[0]):
+        c = which[w]
         total = 0.0
         for end in range(2):
             k = i[c] if end == 0 else j[c]
@@ -333,7 +399,7 @@ def _nonlocal_sum(i, j, n, P, E, nu, R, out):
             pref = (1.0 + nu[k]) / (4.0 * np.pi * R[k] * E[k])
             for m in range(start[k], start[k + 1]):
                 o = member[m]
-                if o == c or P[o] == 0.0:
+                if o == c:
                     continue
                 q = sc * sign[m] * (n[c, 0] * n[o, 0] + n[c, 1] * n[o, 1] + n[c, 2] * n[o, 2])
                 q = min(1.0, max(-1.0, q))

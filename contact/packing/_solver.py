@@ -22,7 +22,7 @@ held fixed, the force balance is the stationarity of :math:`\sum_c W_c(\gamma_c 
 \gamma_{\mathrm{NL},c})` (:func:`contact.curvature.contact_energy`);
 :math:`\gamma_\mathrm{NL}` is then updated from the forces, with Anderson acceleration,
 until the contact law holds as well.  The rearrangements of the step are found first by damped
-dynamics of the nonlocal law (FIRE whose shifts follow the state, :func:`_following_shifts`),
+dynamics of the nonlocal law (FIRE whose shifts follow the state, :class:`_FollowedShifts`),
 and the held-shift problems are solved to their nearest stationary point, which need not be a
 minimum, by Newton iterations with MINRES (:func:`_stationary_newton`).  Every linear solve
 is then symmetric (sparse LU for small systems, multigrid-preconditioned Krylov iterations at
@@ -65,8 +65,10 @@ from ._contacts import (
     contact_key,
     detect_contacts,
     evaluate_law,
+    law_at,
     lookup,
     nonlocal_sum,
+    refresh_geometry,
     triplets,
 )
 from ._jamming import relax
@@ -671,7 +673,7 @@ def _fire_predictor(
     FIRE minimises the shifted overlaps, the same energy of the one-term law; with curvature
     terms that is the predictor only, and Newton converges to the *n*-term equilibrium.  Given
     the nonlocal system ``coupled``, the shifts follow the state instead
-    (:func:`_following_shifts`): damped dynamics of the nonlocal law, which settles where both
+    (:class:`_FollowedShifts`): damped dynamics of the nonlocal law, which settles where both
     the forces and the shifts are at rest.  They stop once the contact-law residual is within
     ``follow_tol`` (the rearrangements are found; Newton converges from there), or at rest.
     """
@@ -690,7 +692,7 @@ def _fire_predictor(
     if coupled is None:
         shift = None if system.shift is None else _die_shift(system.shift, len(s))
     else:
-        shift = _following_shifts(coupled, system, follow_tol)
+        shift = _FollowedShifts(coupled, system, follow_tol)
     y, _ = relax(
         x,
         s.radius,
@@ -705,65 +707,108 @@ def _fire_predictor(
     )
     contacts = system.contacts(y)
     if coupled is not None:
+        shift.store()
         # hold the nonlocal displacements of the forces FIRE settled with
         P = _hertz_force(contacts.gamma + system.shift_on(contacts), contacts)
         system.set_shift(contacts, coupled.nonlocal_displacement(contacts, P))
     return y, contacts
 
 
-def _hertz_force(gamma: NDArray, contacts: Contacts) -> NDArray:
+def _hertz_force(gamma: NDArray, contacts: Contacts, on: NDArray | slice = slice(None)) -> NDArray:
     r"""One-term (Hertz) force :math:`P_1 = \tfrac43 E^*\mathbb{A}_1 a^3`,
     :math:`\gamma = \mathbb{A}_1 a^2` (Eqs 2.25-2.35 with *n* = 1), the force of FIRE's
-    overlaps."""
-    A1 = contacts.coeffs[:, 0]
-    return 4.0 / 3.0 * contacts.E_star * A1 * (np.maximum(gamma, 0.0) / A1) ** 1.5
+    overlaps, of contacts ``on`` (``gamma`` given there)."""
+    A1 = contacts.coeffs[on, 0]
+    return 4.0 / 3.0 * contacts.E_star[on] * A1 * (np.maximum(gamma, 0.0) / A1) ** 1.5
 
 
-def _hertz_approach(P: NDArray, contacts: Contacts) -> NDArray:
-    """Approach at which the one-term law gives the force ``P`` (:func:`_hertz_force`)."""
-    A1 = contacts.coeffs[:, 0]
-    return A1 * np.cbrt((0.75 * P / (contacts.E_star * A1)) ** 2)
+def _hertz_approach(P: NDArray, contacts: Contacts, on: NDArray | slice = slice(None)) -> NDArray:
+    """Approach at which the one-term law gives the force ``P`` of contacts ``on`` (given
+    there; :func:`_hertz_force`)."""
+    A1 = contacts.coeffs[on, 0]
+    return A1 * np.cbrt((0.75 * P / (contacts.E_star[on] * A1)) ** 2)
 
 
-def _following_shifts(coupled: _System, held: _System, follow_tol: float = FOLLOW_TOL[0]):
+class _FollowedShifts:
     r"""Shifts for :func:`._jamming.relax` that follow the state (damped nonlocal dynamics).
 
-    FIRE applies the one-term force :math:`P_c = P_1(\gamma_c + s_c)` of the shifts held in
-    ``held``.  Each update computes the nonlocal displacements of those forces,
-    :math:`\gamma_{\mathrm{NL},c}(\mathbf{P})` (Eq. 2.17), and holds the shifts at which the
-    one-term law gives the force of the *n*-term law,
-    :math:`P_1(\gamma_c + s_c) = P_n(\gamma_c + \gamma_{\mathrm{NL},c})`, so that at rest
-    the forces are those of the nonlocal *n*-term law in balance.  (For *n* = 1,
-    :math:`s_c = \gamma_{\mathrm{NL},c}`.)  The change reported is the contact-law
-    residual :math:`\max_c|P_c - P_n(\gamma_c + \gamma_{\mathrm{NL},c})|` relative to the
-    mean force (:func:`relative_residual`); it sets the FIRE steps to the next update
+    FIRE applies the one-term force :math:`P_c = P_1(\gamma_c + s_c)` of the shifts
+    :math:`s_c`.  Each update computes the nonlocal displacements of those forces,
+    :math:`\gamma_{\mathrm{NL},c}(\mathbf{P})` (Eq. 2.17), and moves the shifts by
+    :data:`FOLLOW_MIXING` towards those at which the one-term law gives the force of the
+    *n*-term law, :math:`P_1(\gamma_c + s_c) = P_n(\gamma_c + \gamma_{\mathrm{NL},c})`, so
+    that at rest the forces are those of the nonlocal *n*-term law in balance.  (For *n* = 1,
+    :math:`s_c = \gamma_{\mathrm{NL},c}`; an open contact gets :math:`s_c =
+    \gamma_{\mathrm{NL},c}` too.)  The change reported is the contact-law residual
+    :math:`\max_c|P_c - P_n(\gamma_c + \gamma_{\mathrm{NL},c})|` relative to the mean force
+    (:func:`relative_residual`); it sets the FIRE steps to the next update
     (:class:`_UpdateInterval`).  The dynamics stops (0 steps) once both this residual and that
     of the force balance of the one-term forces are within ``follow_tol``.
-    """
-    n = held.N
-    interval = _UpdateInterval()
 
-    def shifts(x, i, j):
-        contacts = held.contacts(x)
-        now = held.shift_on(contacts)
-        P = _hertz_force(contacts.gamma + now, contacts)
-        gamma_eff = contacts.gamma + coupled.nonlocal_displacement(contacts, P)
-        Pn = evaluate_law(gamma_eff, contacts)[1]
-        target = np.where(Pn > 0.0, _hertz_approach(Pn, contacts), gamma_eff) - contacts.gamma
-        held.set_shift(contacts, now + FOLLOW_MIXING * (target - now))
-        change = relative_residual(np.zeros(1), P - Pn, P)
-        steps = interval.after(change)
-        settled = change <= follow_tol
+    The contacts are those of FIRE's Verlet list and every particle's contacts with the three
+    walls, a structure kept until the list is rebuilt (the shifts are then carried over by
+    contact key); an update refreshes only their geometry (compiled), so that it costs a few
+    FIRE steps (at N = 10,000: 28 ms with a fresh contact detection and key look-ups at every
+    update).  The shifts start from those held in ``held`` and are stored back there by
+    :meth:`store`.
+    """
+
+    def __init__(self, coupled: _System, held: _System, follow_tol: float = FOLLOW_TOL[0]):
+        self.coupled, self.held, self.follow_tol = coupled, held, follow_tol
+        self.interval = _UpdateInterval()
+        self.verlet = None  # FIRE's candidate pairs the contacts were built on
+        self.contacts: Contacts | None = None
+        self.s = np.zeros(0)
+
+    def __call__(self, x: NDArray, i: NDArray, j: NDArray):
+        held = self.held
+        s = held.spheres
+        n = len(s)
+        if self.verlet is None or self.verlet[0] is not i or self.verlet[1] is not j:
+            # the die walls of every particle: bottom, top, die (order of die_walls)
+            contacts = detect_contacts(
+                Spheres(x, s.radius, s.E, s.nu), held.walls, held.law.terms, np.inf, (i, j)
+            )
+            if self.contacts is None:
+                self.s = held.shift_on(contacts)
+            else:
+                self.s = _by_key(self.contacts.key, self.s, contacts.key)
+            self.verlet, self.contacts = (i, j), contacts
+        contacts = self.contacts
+        refresh_geometry(contacts, x, s.radius, held.walls)
+        # the contacts within the solver's margin (the others keep their shifts)
+        near = np.flatnonzero(contacts.gamma > -held.margin)
+        gamma = contacts.gamma[near]
+        P = np.zeros(len(contacts))
+        P[near] = _hertz_force(gamma + self.s[near], contacts, near)
+        gamma_eff = gamma + nonlocal_sum(contacts, P, s, near)[near]
+        Pn = np.zeros(near.size)
+        on = np.flatnonzero(gamma_eff > 0.0)
+        c_on = near[on]
+        Pn[on] = law_at(gamma_eff[on], contacts.coeffs[c_on], contacts.E_star[c_on])[1]
+        target = gamma_eff.copy()
+        loaded = on[Pn[on] > 0.0]
+        target[loaded] = _hertz_approach(Pn[loaded], contacts, near[loaded])
+        self.s[near] += FOLLOW_MIXING * (target - gamma - self.s[near])
+        change = relative_residual(np.zeros(1), P[near] - Pn, P)
+        steps = self.interval.after(change)
+        settled = change <= self.follow_tol
         if settled:  # and FIRE's forces, those of the one-term law, in balance
             r = _force_balance(contacts, P, None, n, jacobian=False)[0]
-            settled = relative_residual(r, None, P) <= follow_tol
-        return (*_die_shift(held.shift, n)(i, j), change, 0 if settled else steps)
+            settled = relative_residual(r, None, P) <= self.follow_tol
+        m = i.shape[0]
+        walls = self.s[m:].reshape(3, n)
+        ws = np.ascontiguousarray(walls[[2, 0, 1]].T)  # relax orders them die, bottom, top
+        return self.s[:m], ws, change, 0 if settled else steps
 
-    return shifts
+    def store(self) -> None:
+        """Hold the followed shifts in ``held`` (keyed by contact)."""
+        if self.contacts is not None:
+            self.held.set_shift(self.contacts, self.s)
 
 
 class _UpdateInterval:
-    """FIRE steps between updates of the followed shifts (:func:`_following_shifts`).
+    """FIRE steps between updates of the followed shifts (:class:`_FollowedShifts`).
 
     They start at :data:`FOLLOW_INTERVAL` and halve, down to :data:`FOLLOW_INTERVAL_MIN`,
     whenever :data:`FOLLOW_PATIENCE` updates have not lowered the smallest residual seen by a
@@ -938,7 +983,13 @@ def _stationary_newton(
     iteration solves :math:`\mathbf{H}\mathbf{p} = -\mathbf{g}` by MINRES (symmetric,
     possibly indefinite), preconditioned like :func:`_minimise_energy`, and halves the step
     until the force residual decreases; when 20 halvings do not, the (reused) preconditioner is
-    rebuilt once before the iteration gives up.
+    rebuilt once before the iteration gives up.  MINRES stops at the relative residual
+    :math:`\eta = \max(r, 0.1\,\mathrm{tol}/r)`, at most 0.1, for the relative force
+    residual *r* (an inexact Newton step, Eisenstat & Walker 1996): quadratic convergence far
+    from ``tol``, and near it no more than the factor the step has to gain.  (With
+    :math:`\eta = r` alone, the steps near ``tol`` at N = 10,000 took 90-160 MINRES
+    iterations each, 37 multigrid set-ups and 88 of the 158 s of a load step; with this
+    choice 10-45, 8 set-ups, and the step took 95 s.)
 
     Returns
     -------
@@ -967,7 +1018,7 @@ def _stationary_newton(
             H,
             -g,
             M=LinearOperator(H.shape, matvec=precondition),
-            rtol=float(np.clip(res, 1e-10, 0.1)),
+            rtol=float(np.clip(max(res, 0.1 * tol / res), 1e-10, 0.1)),
             maxiter=400,
             callback=count,
         )

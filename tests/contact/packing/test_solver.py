@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -250,6 +252,15 @@ def _assert_nonlocal_equilibrium(result, spheres):
     assert np.abs(gamma_nl[P > 0]).max() > 1e-3 * c.gamma[P > 0].max()  # a real correction
 
 
+def _eq_2_17(c, P, s):
+    """gamma_NL of every contact by Eq. 2.17 over the triplets, from the compliance of Eq. 2.18."""
+    t = triplets(c)
+    theta = np.arccos(t.cos_theta)
+    return np.bincount(
+        t.c, nonlocal_compliance(theta, s.E[t.k], s.nu[t.k], s.radius[t.k]) * P[t.o], len(c)
+    )
+
+
 @settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1))
 def test_compiled_nonlocal_sum_is_eq_2_17(seed):
@@ -263,12 +274,8 @@ def test_compiled_nonlocal_sum_is_eq_2_17(seed):
     )
     c = S._System(s, walls, ContactLaw("nonlocal"), 0.5 * s.radius.min()).contacts(s.position)
     P = rng.normal(size=len(c)) * (rng.uniform(size=len(c)) < 0.8)
-    t = triplets(c)
-    theta = np.arccos(t.cos_theta)
-    expected = np.bincount(
-        t.c, nonlocal_compliance(theta, s.E[t.k], s.nu[t.k], s.radius[t.k]) * P[t.o], len(c)
-    )
-    assert t.c.size > 2 * len(c) and (c.j < 0).any()  # pairs and walls on shared particles
+    expected = _eq_2_17(c, P, s)
+    assert triplets(c).c.size > 2 * len(c) and (c.j < 0).any()  # pairs and walls share particles
     np.testing.assert_allclose(
         nonlocal_sum(c, P, s), expected, rtol=1e-10, atol=1e-12 * np.abs(expected).max()
     )
@@ -309,13 +316,7 @@ def test_damped_nonlocal_dynamics_settle_at_the_nonlocal_equilibrium(terms):
     s = held.shift_on(c)
     P = S.evaluate_law(c.gamma + s, c)[1]
     mean = P[P > 0].mean()
-    t = triplets(c)
-    theta = np.arccos(t.cos_theta)
-    gamma_nl = np.bincount(
-        t.c,
-        nonlocal_compliance(theta, spheres.E[t.k], spheres.nu[t.k], spheres.radius[t.k]) * P[t.o],
-        len(c),
-    )
+    gamma_nl = _eq_2_17(c, P, spheres)
     _, P_law = corrected_contact(c.gamma + gamma_nl, c.coeffs, c.E_star)
     assert np.abs(P - P_law).max() <= 1e-4 * mean
     net = np.zeros((len(spheres), 3))
@@ -324,6 +325,64 @@ def test_damped_nonlocal_dynamics_settle_at_the_nonlocal_equilibrium(terms):
     np.add.at(net, c.j[pair], P[pair, None] * c.n[pair])
     assert np.abs(net).max() <= 1e-4 * mean
     assert np.abs(gamma_nl[P > 0]).max() > 1e-3 * c.gamma[P > 0].max()  # a real correction
+
+
+def _subset(c, keep):
+    return type(c)(**{f.name: getattr(c, f.name)[keep] for f in dataclasses.fields(c)})
+
+
+@pytest.mark.parametrize("terms", [1, 4])
+def test_followed_shifts_step_towards_the_n_term_nonlocal_force(terms):
+    """An update of the followed shifts, on FIRE's Verlet list and the three walls of every
+    particle, is the mixed step towards the shifts at which the one-term force equals the
+    n-term force at gamma + gamma_NL (Eq. 2.17), recomputed here from the definitions on the
+    solver's contacts within its margin: for a new list (shifts carried by contact key) and
+    for the same list with the particles moved (geometry refreshed)."""
+    _, walls, spheres = _compressed(squeeze=0.95)
+    R = spheres.radius
+    margin = 0.5 * R.min()
+    coupled = S._System(spheres, walls, ContactLaw("nonlocal", terms), margin)
+    held = S._System(
+        Spheres(spheres.position.copy(), R, spheres.E, spheres.nu),
+        walls,
+        ContactLaw("hertz", terms),
+        margin,
+    )
+    rng = np.random.default_rng(1)
+    x = spheres.position.copy()
+    c = held.contacts(x)
+    held.set_shift(c, 0.3 * c.gamma[c.gamma > 0].mean() * rng.uniform(-1.0, 1.0, len(c)))
+    follow = S._FollowedShifts(coupled, held)
+    i, j = J._candidates(x, R, R.min())
+    for moved in (False, True, True):
+        if moved:
+            x = x + rng.uniform(-0.02, 0.02, x.shape) * R.min()
+        c = held.contacts(x)
+        c = _subset(c, c.gamma > -margin)  # the solver's list may hold pairs that moved apart
+        now = held.shift_on(c)
+        P = S._hertz_force(c.gamma + now, c)
+        gamma_eff = c.gamma + _eq_2_17(c, P, spheres)
+        _, Pn = corrected_contact(np.maximum(gamma_eff, 0.0), c.coeffs, c.E_star)
+        target = np.where(Pn > 0, S._hertz_approach(Pn, c), gamma_eff) - c.gamma
+        expected = now + S.FOLLOW_MIXING * (target - now)
+        ps, ws, change, steps = follow(x, i, j)
+        follow.store()
+        assert (P > 0).sum() > len(spheres) and steps == S.FOLLOW_INTERVAL
+        assert change == pytest.approx(np.abs(P - Pn).max() / P[P > 0].mean(), rel=1e-9)
+        scale = np.abs(expected).max()
+        np.testing.assert_allclose(held.shift_on(c), expected, rtol=0.0, atol=1e-12 * scale)
+        # as FIRE gets them: by candidate pair, and per particle die, bottom, top
+        pair = c.j >= 0
+        keys, wanted = i * len(spheres) + j, c.i[pair] * len(spheres) + c.j[pair]
+        order = np.argsort(keys)
+        m = order[np.searchsorted(keys[order], wanted)]
+        assert np.array_equal(keys[m], wanted)
+        np.testing.assert_allclose(ps[m], expected[pair], rtol=0.0, atol=1e-12 * scale)
+        column = np.array([1, 2, 0])[c.wall[~pair]]  # die_walls: bottom, top, die
+        np.testing.assert_allclose(
+            ws[c.i[~pair], column], expected[~pair], rtol=0.0, atol=1e-12 * scale
+        )
+        i, j = (i.copy(), j.copy()) if not moved else (i, j)  # first a new list, then the same
 
 
 def test_update_interval_halves_only_while_the_residual_stops_falling():
