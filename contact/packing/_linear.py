@@ -28,6 +28,10 @@ DIRECT_MAX = 6000
 """Largest number of unknowns solved by sparse LU."""
 
 
+AMG_SEED = 0
+"""Seed of NumPy's global generator while pyamg builds a hierarchy
+(:meth:`LinearSolver._setup`)."""
+
 LU_REBUILD_AFTER = 8
 """CG iterations after which a factorisation used as preconditioner is computed afresh."""
 
@@ -141,12 +145,26 @@ class LinearSolver:
         self.stale = self.stale or iterations > limit
 
     def _setup(self, A: sp.csr_matrix) -> None:
+        """Build the multigrid hierarchy of ``A``, the same for the same matrix.
+
+        pyamg estimates the spectral radius that weights the prolongation smoother from a
+        random start vector of NumPy's global generator, so that the hierarchy, and with it
+        every later Newton iterate, differed from run to run (at N = 10,000 the first Hertz
+        load step took 13 Newton iterations in one run and 37 in the next, and the packings
+        parted from there).  The generator is seeded for the set-up and then restored.
+        """
         n = A.shape[0]
         B = np.zeros((n, 3))
         for a in range(3):
             B[a::3, a] = 1.0
-        self.hierarchy = pyamg.smoothed_aggregation_solver(
-            A.tobsr(blocksize=(3, 3)), B=B, symmetry="hermitian", max_coarse=300
-        )
+        # the legacy global generator is the one pyamg draws from
+        state = np.random.get_state()  # noqa: NPY002
+        np.random.seed(AMG_SEED)  # noqa: NPY002
+        try:
+            self.hierarchy = pyamg.smoothed_aggregation_solver(
+                A.tobsr(blocksize=(3, 3)), B=B, symmetry="hermitian", max_coarse=300
+            )
+        finally:
+            np.random.set_state(state)  # noqa: NPY002
         self.setups += 1
         self.stale = False

@@ -891,12 +891,13 @@ def _minimise_energy(
     r"""Trust-region Newton minimisation of the Hertz energy (see :mod:`._trust`).
 
     Each iteration solves the trust-region subproblem with the consistent Hessian
-    :math:`-\partial\mathbf{r}/\partial\mathbf{x}` by Steihaug-Toint CG, preconditioned
-    with the positive semi-definite stiffness ``geometric="psd"`` (plus :math:`\mu` times the
-    mean contact stiffness); a step moves no particle further than ``longest_move``.  The step
-    is accepted when the energy decrease is at least 5 % of the model's, or, once the predicted
-    decrease is below the round-off of the energy, when the force residual decreases.  A
-    rattler (no closed contact) is held in place by identity rows.
+    :math:`-\partial\mathbf{r}/\partial\mathbf{x}` by Steihaug-Toint CG (to the tolerance of
+    :func:`_forcing`), preconditioned with the positive semi-definite stiffness
+    ``geometric="psd"`` (plus :math:`\mu` times the mean contact stiffness); a step moves no
+    particle further than ``longest_move``.  The step is accepted when the energy decrease is
+    at least 5 % of the model's, or, once the predicted decrease is below the round-off of the
+    energy, when the force residual decreases.  A rattler (no closed contact) is held in place
+    by identity rows.
 
     Returns
     -------
@@ -922,7 +923,7 @@ def _minimise_energy(
             g,
             precondition,
             delta,
-            rtol=float(np.clip(res, 1e-10, 0.1)),
+            rtol=_forcing(res, tol),
             maxiter=400,
         )
         solver.report(cg_iterations)
@@ -958,6 +959,19 @@ def _minimise_energy(
     return x, contacts, out, res, iterations, unloaded
 
 
+def _forcing(res: float, tol: float) -> float:
+    r"""Relative residual at which the Krylov solve of a Newton step stops (its forcing term).
+
+    :math:`\eta = \max(r, 0.1\,\mathrm{tol}/r)`, within [1e-10, 0.1], for the relative
+    force residual *r* of the iterate (an inexact Newton step, Eisenstat & Walker 1996):
+    quadratic convergence far from ``tol``, and near it no more than the factor the step has
+    to gain.  With :math:`\eta = r` alone, the steps near ``tol`` of a nonlocal load step at
+    N = 10,000 took 90-160 MINRES iterations each, 37 multigrid set-ups and 88 of the 158 s
+    of the step; with this choice 10-45, 8 set-ups, and the step took 95 s.
+    """
+    return float(np.clip(max(res, 0.1 * tol / res), 1e-10, 0.1))
+
+
 STATIONARY_STAGNATION = 10
 """Newton iterations of :func:`_stationary_newton` without halving the best residual after which
 it gives up (at N = 1000 it otherwise spent 200 iterations, 37 s, near 3e-5 while contacts of
@@ -981,15 +995,9 @@ def _stationary_newton(
     The nonlocal equilibrium, held at its shifts, can be a saddle of the held-shift energy
     (the damped nonlocal dynamics settle there; energy minimisation leaves it).  Each
     iteration solves :math:`\mathbf{H}\mathbf{p} = -\mathbf{g}` by MINRES (symmetric,
-    possibly indefinite), preconditioned like :func:`_minimise_energy`, and halves the step
-    until the force residual decreases; when 20 halvings do not, the (reused) preconditioner is
-    rebuilt once before the iteration gives up.  MINRES stops at the relative residual
-    :math:`\eta = \max(r, 0.1\,\mathrm{tol}/r)`, at most 0.1, for the relative force
-    residual *r* (an inexact Newton step, Eisenstat & Walker 1996): quadratic convergence far
-    from ``tol``, and near it no more than the factor the step has to gain.  (With
-    :math:`\eta = r` alone, the steps near ``tol`` at N = 10,000 took 90-160 MINRES
-    iterations each, 37 multigrid set-ups and 88 of the 158 s of a load step; with this
-    choice 10-45, 8 set-ups, and the step took 95 s.)
+    possibly indefinite), preconditioned like :func:`_minimise_energy` and to the tolerance
+    of :func:`_forcing`, and halves the step until the force residual decreases; when 20
+    halvings do not, the (reused) preconditioner is rebuilt once before the iteration gives up.
 
     Returns
     -------
@@ -1018,7 +1026,7 @@ def _stationary_newton(
             H,
             -g,
             M=LinearOperator(H.shape, matvec=precondition),
-            rtol=float(np.clip(max(res, 0.1 * tol / res), 1e-10, 0.1)),
+            rtol=_forcing(res, tol),
             maxiter=400,
             callback=count,
         )

@@ -115,3 +115,26 @@ def test_newton_converges_in_a_few_iterations_near_equilibrium():
     assert len(residuals) <= 11
     # the first Newton iterations gain more than an order of magnitude each
     assert residuals[2] < 1e-2 * residuals[0]
+
+
+def test_multigrid_preconditioner_is_the_same_in_every_run():
+    """pyamg draws random start vectors from NumPy's global generator; the hierarchy, and so
+    the Newton iterates at scale, must not depend on its state, which is left as it was."""
+    packing = random_packing(400, seed=0)  # 400 block rows: more than one level
+    s = packing.spheres
+    x = s.position * np.array([1.0, 1.0, 0.97])
+    walls = die_walls(packing.die_radius, 0.97 * packing.height)
+    system = S._System(Spheres(x, s.radius, s.E, s.nu), walls, ContactLaw(), 0.5 * s.radius.min())
+    J = system.evaluate(x, None, system.contacts(x), True, "psd")["J"]
+    M = (-J + sp.identity(J.shape[0])).tocsr()
+    b = np.random.default_rng(2).normal(size=M.shape[0])
+    applied = []
+    for seed in (1, 2):  # the legacy global generator, which pyamg draws from
+        np.random.seed(seed)  # noqa: NPY002
+        untouched = np.random.rand()  # noqa: NPY002
+        np.random.seed(seed)  # noqa: NPY002
+        solver = LinearSolver(direct_max=0)
+        applied.append(solver.preconditioner(M)(b))
+        assert len(solver.hierarchy.levels) > 1
+        assert np.random.rand() == untouched  # noqa: NPY002
+    assert np.array_equal(applied[0], applied[1])
