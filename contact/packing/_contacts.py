@@ -366,7 +366,9 @@ def nonlocal_sum(
 
 @numba.njit(cache=True, parallel=True)
 def _nonlocal_sum(i, j, n, P, E, nu, R, which, out):
-    """Kernel of :func:`nonlocal_sum`: contacts listed per particle, then summed per contact."""
+    """Kernel of :func:`nonlocal_sum`: the loaded contacts listed per particle, then the sums
+    of the contacts ``which`` in parallel (each by one thread, in a fixed order: the result
+    does not depend on the number of threads)."""
     N, C = R.shape[0], i.shape[0]
     # the loaded contacts of every particle (the others add nothing to the sums)
     start = np.zeros(N + 1, np.int64)

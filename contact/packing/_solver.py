@@ -747,10 +747,12 @@ class _FollowedShifts:
 
     The contacts are those of FIRE's Verlet list and every particle's contacts with the three
     walls, a structure kept until the list is rebuilt (the shifts are then carried over by
-    contact key); an update refreshes only their geometry (compiled), so that it costs a few
-    FIRE steps (at N = 10,000: 28 ms with a fresh contact detection and key look-ups at every
-    update).  The shifts start from those held in ``held`` and are stored back there by
-    :meth:`store`.
+    contact key); an update refreshes only their geometry (compiled) and updates the contacts
+    within the solver's margin (:math:`\gamma_c > -` ``held.margin``, those the solver's own
+    contact detection lists); farther ones keep their shifts and carry no force.  An update
+    at N = 10,000 takes 8.5 ms, about ten FIRE steps (28 ms with a fresh contact detection
+    and key look-ups at every update).  The shifts start from those held in ``held`` and are
+    stored back there by :meth:`store`.
     """
 
     def __init__(self, coupled: _System, held: _System, follow_tol: float = FOLLOW_TOL[0]):
