@@ -42,6 +42,7 @@ __all__ = [
     "effective_radius",
     "evaluate_law",
     "impinged_pairs",
+    "law_at",
     "nonlocal_sum",
     "refresh_geometry",
     "triplets",

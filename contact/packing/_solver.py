@@ -776,8 +776,9 @@ class _FollowedShifts:
             else:
                 self.s = _by_key(self.contacts.key, self.s, contacts.key)
             self.verlet, self.contacts = (i, j), contacts
-        contacts = self.contacts
-        refresh_geometry(contacts, x, s.radius, held.walls)
+        else:
+            contacts = self.contacts
+            refresh_geometry(contacts, x, s.radius, held.walls)
         # the contacts within the solver's margin (the others keep their shifts)
         near = np.flatnonzero(contacts.gamma > -held.margin)
         gamma = contacts.gamma[near]
