@@ -1183,8 +1183,14 @@ def _nonlocal_fixed_point(
 
     At the fixed point both the force balance and the contact law
     :math:`g_c = P_c - P_n(\gamma_c + \gamma_{\mathrm{NL},c}) = 0` hold: the converged state
-    is that of the coupled equations.  The inner tolerance follows the outer residual (an
-    inexact fixed point) down to ``tol``.  The iteration gives up after
+    is that of the coupled equations.  The inner tolerance is a hundredth of the outer
+    residual (an inexact fixed point), down to a hundredth of ``tol``; the first is a hundredth
+    of the coupled residual of the start.  (A first inner tolerance of a hundredth of ``tol``
+    asked the held-shift Newton iteration for 1e-10 from a start 1e-4 off: at N = 10,000,
+    relative density 0.77, it took 31 iterations, MINRES at its cap of 400 iterations in 17 of
+    them, and 193 s before it stagnated at 3e-8, which ended the fixed point after one
+    iteration; the load step took 298 s, and 102 s with the tolerance of the start.)  The
+    iteration gives up after
     :data:`FIXED_POINT_STAGNATION` iterations without halving its best residual, so that the
     coupled Newton iteration (:func:`solve_step`) or a cut-back of the step takes over.
 
@@ -1261,17 +1267,21 @@ def _fixed_point(
     """
     N3 = 3 * system.N
     s = inner.shift_on(contacts)
-    res = np.inf
     best, best_res, best_iteration = None, np.inf, 0
     keys = contacts.key
     shifts: list[NDArray] = []
     changes: list[NDArray] = []
     iterations = 0
+    # the coupled residual of the start (the forces of the held shifts) sets the first inner
+    # tolerance, as the residual of the last iterate sets the later ones
+    held = inner.evaluate(x, None, contacts, False)
+    start = system.evaluate(x, held["P"], contacts, False)
+    res = relative_residual(start["r"][:N3], start["r_law"], start["P"])
     for outer in range(FIXED_POINT_ITERATIONS):
         inner.set_shift(contacts, s)
         if outer > 0 and not _unloaded(contacts, R_min):
             x, contacts = _fire_predictor(inner, x, contacts, tol, FIXED_POINT_FIRE_TOL)
-        inner_tol = 1e-2 * (tol if not np.isfinite(res) else max(tol, res))
+        inner_tol = 1e-2 * max(tol, res)
         x, contacts, out, res_x, its, unloaded = _stationary_newton(
             inner,
             x,

@@ -217,6 +217,38 @@ def test_nonlocal_fixed_point_solves_force_balance_and_contact_law(monkeypatch, 
     _assert_nonlocal_equilibrium(result, spheres)
 
 
+def test_first_inner_solve_of_the_fixed_point_stops_at_a_hundredth_of_the_start_residual(
+    monkeypatch,
+):
+    """An inexact fixed point from its first iterate: the held-shift Newton iteration is asked
+    for a hundredth of the coupled residual of the start, not of ``tol`` (which cost a
+    10,000-sphere step 190 s), and the step still converges to ``tol``."""
+    starts, tolerances = [], []
+    fixed_point, newton = S._fixed_point, S._stationary_newton
+
+    def spy_fixed_point(inner, system, x, contacts, solver, **options):
+        # the coupled residual of the start, from the forces of the held shifts
+        held = inner.evaluate(x, None, contacts, False)
+        full = system.evaluate(x, held["P"], contacts, False)
+        starts.append(S.relative_residual(full["r"][: 3 * system.N], full["r_law"], full["P"]))
+        tolerances.append([])
+        return fixed_point(inner, system, x, contacts, solver, **options)
+
+    def spy_newton(*args, **options):
+        tolerances[-1].append(options["tol"])
+        return newton(*args, **options)
+
+    monkeypatch.setattr(S, "_fixed_point", spy_fixed_point)
+    monkeypatch.setattr(S, "_stationary_newton", spy_newton)
+    packing, walls, spheres = _compressed()
+    tol = 1e-8
+    result = S.solve_step(spheres, walls, ContactLaw("nonlocal", 4), tol=tol)
+    _assert_nonlocal_equilibrium(result, spheres)
+    assert starts[0] > 100.0 * tol  # the start is off balance
+    for start, asked in zip(starts, tolerances, strict=True):
+        assert asked[0] == pytest.approx(1e-2 * max(tol, start), rel=1e-12)
+
+
 def test_coupled_newton_with_gmres_converges_from_a_fixed_point_iterate(monkeypatch):
     """The polish of systems too large for LU: block-preconditioned GMRES Newton steps."""
     monkeypatch.setattr(S, "COUPLED_NEWTON_MAX", 0)  # no sparse LU of the coupled Jacobian
