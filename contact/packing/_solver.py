@@ -300,11 +300,14 @@ class _System:
         contacts: Contacts,
         jacobian: bool,
         geometric: bool = True,
+        energy: bool = False,
     ):
         """Residual, Jacobian, forces, radii, gamma_eff for positions ``x`` and forces ``P``.
 
         ``geometric=False`` leaves out the terms of the Jacobian from turning normals (the
         geometric stiffness), which keeps the Hertz stiffness positive semi-definite.
+        ``energy`` adds the elastic energy ``U`` of a conservative law (for the trust-region
+        test of :func:`_minimise_energy`; with curvature terms it costs as much as the forces).
         """
         N3 = 3 * self.N
         if not self.law.nonlocal_:
@@ -313,11 +316,11 @@ class _System:
                 gamma_eff = gamma_eff + self.shift_on(contacts)
             a, Pn, k = evaluate_law(gamma_eff, contacts)
             r, blocks, _ = _force_balance(contacts, Pn, k, self.N, geometric, jacobian)
-            if self.law.terms == 1:
-                U = 0.4 * np.sum(Pn * np.maximum(gamma_eff, 0.0))
-            else:
-                U = np.sum(contact_energy(a, contacts.coeffs, contacts.E_star))
-            out = {"r": r, "r_law": None, "P": Pn, "a": a, "gamma_eff": gamma_eff, "U": float(U)}
+            out = {"r": r, "r_law": None, "P": Pn, "a": a, "gamma_eff": gamma_eff}
+            if energy and self.law.terms == 1:
+                out["U"] = float(0.4 * np.sum(Pn * np.maximum(gamma_eff, 0.0)))
+            elif energy:
+                out["U"] = float(np.sum(contact_energy(a, contacts.coeffs, contacts.E_star)))
             if jacobian:
                 J = sp.coo_matrix((blocks[2], (blocks[0], blocks[1])), shape=(N3, N3)).tocsc()
                 out["J"] = J
@@ -906,7 +909,7 @@ def _minimise_energy(
     -------
     x, contacts, out, residual, iterations, unloaded
     """
-    out = system.evaluate(x, None, contacts, True)
+    out = system.evaluate(x, None, contacts, True, energy=True)
     res = relative_residual(out["r"], None, out["P"])
     unloaded = _unloaded(contacts, R_min)
     iterations = 0
@@ -939,7 +942,7 @@ def _minimise_energy(
         predicted = -float(g @ p + 0.5 * (p @ (H @ p)))
         x_try = x + p.reshape(-1, 3)
         c_try = system.contacts(x_try)
-        trial = system.evaluate(x_try, None, c_try, False)
+        trial = system.evaluate(x_try, None, c_try, False, energy=True)
         U0, U1 = out["U"], trial["U"]
         ratio = (U0 - U1) / predicted if predicted > 0.0 else -np.inf
         roundoff = predicted <= 1e-11 * abs(U0)
@@ -955,7 +958,7 @@ def _minimise_energy(
             x, contacts = x_try, c_try
             unloaded = _unloaded(contacts, R_min)
             if not unloaded:
-                out = system.evaluate(x, None, contacts, True)
+                out = system.evaluate(x, None, contacts, True, energy=True)
                 res = relative_residual(out["r"], None, out["P"])
         elif delta <= 0.0 or not np.isfinite(delta):
             break

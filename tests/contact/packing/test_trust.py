@@ -40,7 +40,7 @@ def test_force_is_minus_the_gradient_of_the_contact_energy(terms, shifted):
     def energy(z):
         xx = z.reshape(-1, 3)
         cc = system.contacts(xx)
-        return system.evaluate(xx, None, cc, False)["U"]
+        return system.evaluate(xx, None, cc, False, energy=True)["U"]
 
     h = 1e-6
     z0 = x.ravel()
