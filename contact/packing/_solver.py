@@ -1090,9 +1090,13 @@ def _held(system: _System) -> _System:
     return held
 
 
-COUPLED_KRYLOV_START = 1e-4
+COUPLED_KRYLOV_START = 1e-3
 """Largest residual of the best fixed-point iterate from which a system too large for LU is
-polished by the coupled Newton iteration with GMRES (:func:`_coupled_krylov`)."""
+polished by the coupled Newton iteration with GMRES (:func:`_coupled_krylov`).  The polish
+runs only once the fixed point has failed from both tolerances of :data:`FOLLOW_TOL`, so that
+a larger bound only tries it where the step would otherwise be cut back: at N = 10,000,
+relative density 0.83 -> 0.86, the best iterate was 1.5e-4 off and the polish converged from
+it in two iterations (6 s), whereas with a bound of 1e-4 the step failed after 123 s."""
 
 
 def _coupled_krylov(A, out, system, x, contacts, solver, regularisation, R_min):
