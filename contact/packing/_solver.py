@@ -786,8 +786,7 @@ class _FollowedShifts:
         Pn = np.zeros(len(contacts))
         Pn[on] = law_at(gamma[on] + gamma_nl[on], contacts.coeffs[on], E_star[on])[1]
         worst = _follow_shifts(near, gamma, gamma_nl, P, Pn, A1, E_star, self.s, FOLLOW_MIXING)
-        positive = P[P > 0.0]
-        change = worst / positive.mean() if positive.size else (0.0 if worst == 0.0 else np.inf)
+        change = relative_residual(np.zeros(1), np.array([worst]), P)
         steps = self.interval.after(change)
         settled = change <= self.follow_tol
         if settled:  # and FIRE's forces, those of the one-term law, in balance
@@ -815,10 +814,11 @@ def _one_term_forces(near, gamma, shift, A1, E_star, P):
 
 @numba.njit(cache=True)
 def _follow_shifts(near, gamma, gamma_nl, P, Pn, A1, E_star, shift, mixing):
-    r"""Move the shifts of the contacts ``near`` by ``mixing`` towards their targets
-    (:class:`_FollowedShifts`): the one-term approach of the *n*-term force ``Pn``
-    (:func:`_hertz_approach`) where it is positive, else :math:`\gamma_\mathrm{NL}`.
-    Returns the largest :math:`|P - P_n|` over them."""
+    r"""Move the shifts *s* of the contacts ``near`` by ``mixing`` towards the target of
+    :math:`\gamma + s` (:class:`_FollowedShifts`): where the *n*-term force ``Pn`` is
+    positive, the approach at which the one-term law of :func:`_hertz_force` gives it,
+    :math:`\mathbb{A}_1 (3 P_n / 4 E^* \mathbb{A}_1)^{2/3}`, else
+    :math:`\gamma + \gamma_\mathrm{NL}`.  Returns the largest :math:`|P - P_n|` over them."""
     worst = 0.0
     for c in near:
         target = gamma[c] + gamma_nl[c]
