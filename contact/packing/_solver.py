@@ -50,7 +50,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
@@ -718,12 +717,19 @@ def _fire_predictor(
     return y, contacts
 
 
-def _hertz_force(gamma: NDArray, contacts: Contacts) -> NDArray:
+def _hertz_force(gamma: NDArray, contacts: Contacts, on: NDArray | slice = slice(None)) -> NDArray:
     r"""One-term (Hertz) force :math:`P_1 = \tfrac43 E^*\mathbb{A}_1 a^3`,
     :math:`\gamma = \mathbb{A}_1 a^2` (Eqs 2.25-2.35 with *n* = 1), the force of FIRE's
-    overlaps."""
-    A1 = contacts.coeffs[:, 0]
-    return 4.0 / 3.0 * contacts.E_star * A1 * (np.maximum(gamma, 0.0) / A1) ** 1.5
+    overlaps, of contacts ``on`` (``gamma`` given there)."""
+    A1 = contacts.coeffs[on, 0]
+    return 4.0 / 3.0 * contacts.E_star[on] * A1 * (np.maximum(gamma, 0.0) / A1) ** 1.5
+
+
+def _hertz_approach(P: NDArray, contacts: Contacts, on: NDArray | slice = slice(None)) -> NDArray:
+    """Approach at which the one-term law gives the force ``P`` of contacts ``on`` (given
+    there; :func:`_hertz_force`)."""
+    A1 = contacts.coeffs[on, 0]
+    return A1 * np.cbrt((0.75 * P / (contacts.E_star[on] * A1)) ** 2)
 
 
 class _FollowedShifts:
@@ -777,16 +783,20 @@ class _FollowedShifts:
             contacts = self.contacts
             refresh_geometry(contacts, x, s.radius, held.walls)
         # the contacts within the solver's margin (the others keep their shifts)
-        gamma, A1, E_star = contacts.gamma, contacts.coeffs[:, 0], contacts.E_star
-        near = np.flatnonzero(gamma > -held.margin)
+        near = np.flatnonzero(contacts.gamma > -held.margin)
+        gamma = contacts.gamma[near]
         P = np.zeros(len(contacts))
-        _one_term_forces(near, gamma, self.s, A1, E_star, P)
-        gamma_nl = nonlocal_sum(contacts, P, s, near)
-        on = near[gamma[near] + gamma_nl[near] > 0.0]
-        Pn = np.zeros(len(contacts))
-        Pn[on] = law_at(gamma[on] + gamma_nl[on], contacts.coeffs[on], E_star[on])[1]
-        worst = _follow_shifts(near, gamma, gamma_nl, P, Pn, A1, E_star, self.s, FOLLOW_MIXING)
-        change = relative_residual(np.zeros(1), np.array([worst]), P)
+        P[near] = _hertz_force(gamma + self.s[near], contacts, near)
+        gamma_eff = gamma + nonlocal_sum(contacts, P, s, near)[near]
+        Pn = np.zeros(near.size)
+        on = np.flatnonzero(gamma_eff > 0.0)
+        c_on = near[on]
+        Pn[on] = law_at(gamma_eff[on], contacts.coeffs[c_on], contacts.E_star[c_on])[1]
+        target = gamma_eff.copy()
+        loaded = on[Pn[on] > 0.0]
+        target[loaded] = _hertz_approach(Pn[loaded], contacts, near[loaded])
+        self.s[near] += FOLLOW_MIXING * (target - gamma - self.s[near])
+        change = relative_residual(np.zeros(1), P[near] - Pn, P)
         steps = self.interval.after(change)
         settled = change <= self.follow_tol
         if settled:  # and FIRE's forces, those of the one-term law, in balance
@@ -801,32 +811,6 @@ class _FollowedShifts:
         """Hold the followed shifts in ``held`` (keyed by contact)."""
         if self.contacts is not None:
             self.held.set_shift(self.contacts, self.s)
-
-
-@numba.njit(cache=True)
-def _one_term_forces(near, gamma, shift, A1, E_star, P):
-    """The one-term force of the shifted approach (:func:`_hertz_force`) of the contacts
-    ``near`` into ``P`` (compiled: :class:`_FollowedShifts` needs it every few FIRE steps)."""
-    for c in near:
-        g = max(gamma[c] + shift[c], 0.0)
-        P[c] = 4.0 / 3.0 * E_star[c] * A1[c] * (g / A1[c]) ** 1.5
-
-
-@numba.njit(cache=True)
-def _follow_shifts(near, gamma, gamma_nl, P, Pn, A1, E_star, shift, mixing):
-    r"""Move the shifts *s* of the contacts ``near`` by ``mixing`` towards the target of
-    :math:`\gamma + s` (:class:`_FollowedShifts`): where the *n*-term force ``Pn`` is
-    positive, the approach at which the one-term law of :func:`_hertz_force` gives it,
-    :math:`\mathbb{A}_1 (3 P_n / 4 E^* \mathbb{A}_1)^{2/3}`, else
-    :math:`\gamma + \gamma_\mathrm{NL}`.  Returns the largest :math:`|P - P_n|` over them."""
-    worst = 0.0
-    for c in near:
-        target = gamma[c] + gamma_nl[c]
-        if Pn[c] > 0.0:
-            target = A1[c] * np.cbrt((0.75 * Pn[c] / (E_star[c] * A1[c])) ** 2)
-        shift[c] += mixing * (target - gamma[c] - shift[c])
-        worst = max(worst, abs(P[c] - Pn[c]))
-    return worst
 
 
 class _UpdateInterval:

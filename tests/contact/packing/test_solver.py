@@ -316,8 +316,7 @@ def test_compiled_nonlocal_sum_is_eq_2_17(seed):
 @settings(max_examples=50, deadline=None)
 @given(gamma=st.floats(1e-6, 0.05), R=st.floats(0.05, 0.2))
 def test_hertz_force_is_the_one_term_law_and_its_approach_the_inverse(gamma, R):
-    """FIRE's force (n = 1) as the packing law computes it, also compiled for the followed
-    shifts, whose target for a force is the approach that gives it."""
+    """FIRE's force (n = 1) as the packing law computes it, and the approach of a force."""
     x = np.array([[0.0, 0.0, R - 0.5 * gamma], [0.0, 0.0, 2.1 * R - gamma]])
     spheres = Spheres(x, np.array([R, 1.1 * R]), 2.0, 0.3)
     c = S.detect_contacts(spheres, die_walls(5.0, 10.0), 1, 0.5 * R, None)
@@ -325,16 +324,8 @@ def test_hertz_force_is_the_one_term_law_and_its_approach_the_inverse(gamma, R):
     assert np.any(closed & (c.j >= 0)) and np.any(closed & (c.j < 0))  # the pair and the punch
     P = S._hertz_force(c.gamma, c)
     np.testing.assert_allclose(P, S.evaluate_law(c.gamma, c)[1], rtol=1e-12, atol=0.0)
-    A1, every, zero = c.coeffs[:, 0], np.arange(len(c)), np.zeros(len(c))
-    compiled = np.zeros(len(c))
-    S._one_term_forces(every, c.gamma, zero, A1, c.E_star, compiled)
-    np.testing.assert_allclose(compiled, P, rtol=1e-14, atol=0.0)
-    # a full step (mixing 1) from zero shifts and approaches goes to the target
-    shift = zero.copy()
-    worst = S._follow_shifts(every, zero, zero, zero, P, A1, c.E_star, shift, 1.0)
-    assert worst == P.max()
-    np.testing.assert_allclose(shift[closed], c.gamma[closed], rtol=1e-10)
-    np.testing.assert_array_equal(shift[~closed], 0.0)
+    back = S._hertz_approach(P, c)
+    np.testing.assert_allclose(back[closed], c.gamma[closed], rtol=1e-10)
 
 
 @pytest.mark.parametrize("terms", [1, 4])
@@ -404,10 +395,7 @@ def test_followed_shifts_step_towards_the_n_term_nonlocal_force(terms):
         P = S._hertz_force(c.gamma + now, c)
         gamma_eff = c.gamma + _eq_2_17(c, P, spheres)
         _, Pn = corrected_contact(np.maximum(gamma_eff, 0.0), c.coeffs, c.E_star)
-        # the approach of Pn by the one-term law: P_1 = 4/3 E* A_1 a^3, gamma = A_1 a^2
-        A1 = c.coeffs[:, 0]
-        approach = A1 * (0.75 * np.maximum(Pn, 0.0) / (c.E_star * A1)) ** (2.0 / 3.0)
-        target = np.where(Pn > 0, approach, gamma_eff) - c.gamma
+        target = np.where(Pn > 0, S._hertz_approach(Pn, c), gamma_eff) - c.gamma
         expected = now + S.FOLLOW_MIXING * (target - now)
         ps, ws, change, steps = follow(x, i, j)
         follow.store()
