@@ -753,9 +753,9 @@ class _FollowedShifts:
     contact key); an update refreshes only their geometry (compiled) and updates the contacts
     within the solver's margin (:math:`\gamma_c > -` ``held.margin``, those the solver's own
     contact detection lists); farther ones keep their shifts and carry no force.  An update
-    at N = 10,000 takes 8.5 ms, about ten FIRE steps (28 ms with a fresh contact detection
-    and key look-ups at every update).  The shifts start from those held in ``held`` and are
-    stored back there by :meth:`store`.
+    at N = 10,000 takes 8.5-12 ms, about ten FIRE steps, most of it the sum of Eq. 2.17 (28 ms
+    with a fresh contact detection and key look-ups at every update).  The shifts start from
+    those held in ``held`` and are stored back there by :meth:`store`.
     """
 
     def __init__(self, coupled: _System, held: _System, follow_tol: float = FOLLOW_TOL[0]):
@@ -1197,9 +1197,9 @@ def _nonlocal_fixed_point(
     relative density 0.77, it took 31 iterations, MINRES at its cap of 400 iterations in 17 of
     them, and 193 s before it stagnated at 3e-8, which ended the fixed point after one
     iteration; the load step took 298 s, and 102 s with the tolerance of the start.)  The
-    iteration gives up after
-    :data:`FIXED_POINT_STAGNATION` iterations without halving its best residual, so that the
-    coupled Newton iteration (:func:`solve_step`) or a cut-back of the step takes over.
+    iteration gives up after :data:`FIXED_POINT_STAGNATION` iterations without halving its
+    best residual, so that the coupled Newton iteration (:func:`solve_step`) or a cut-back of
+    the step takes over.
 
     The iteration starts from the positions given (the previous equilibrium, mapped to the new
     walls), not from the Hertz equilibrium of the step: that would undo, in every step, the
