@@ -40,6 +40,10 @@ __all__ = ["jam", "relax"]
 _REL_TOL = 1e-3
 """Force balance, relative to the mean contact force, of a jammed minimum of the jamming."""
 
+_STEP_CAP = 0.05
+"""Largest move of a particle in one FIRE step, relative to the smallest radius (deep random
+overlaps at the start must not fling particles through a wall)."""
+
 
 def _candidates(x: NDArray, R: NDArray, skin: float) -> tuple[NDArray, NDArray]:
     pairs = cKDTree(x).query_pairs(2.0 * R.max() + skin, output_type="ndarray")
@@ -300,17 +304,23 @@ def _fire(
 
     The largest time step is ``dt_scale / sqrt(λ)`` with λ the Gershgorin bound of the
     largest eigenvalue of the Hessian (twice the largest summed contact stiffness of a
-    particle, :func:`_stiffness`, refreshed every 64 steps): stable for unit masses whatever
-    the overlaps, and about ten times longer than a fixed step of 0.1 for the overlaps of a
-    compaction.  (Masses scaled by each particle's stiffness, a Jacobi preconditioning, took
-    twice as many steps.)
+    particle, :func:`_stiffness`, refreshed every 64 steps of the whole minimisation, not of
+    each call: the followed shifts of :mod:`._solver` call this every 5-20 steps, where a
+    refresh at every call cost a third of the time of the steps at N = 10,000): stable for
+    unit masses whatever the overlaps, and about ten times longer than a fixed step of 0.1
+    for the overlaps of a compaction.  (Masses scaled by each particle's stiffness, a Jacobi
+    preconditioning, took twice as many steps.)
 
     Stops at ``max|F| < f_tol``, at ``max|F| < rel_tol`` times the mean force of the closed
     contacts (a jammed minimum), once the largest overlap is below ``zero`` (an unjammed
-    state, whose minimum is U = 0), after ``max_steps`` or once a particle has moved
-    ``max_move`` (Verlet list stale).  The velocities ``v`` and ``state`` = (dt, α, steps
-    since the last uphill step) are updated in place, so that a minimisation continues
-    across rebuilds of the Verlet list instead of restarting from rest with a short step.
+    state, whose minimum is U = 0), after ``max_steps`` or before a particle could move
+    farther than ``max_move`` from its start (the Verlet list would be stale): a step moves
+    a particle by at most :data:`_STEP_CAP` of the smallest radius, and the sum of the
+    largest moves of the steps bounds the distance moved, so the real largest move is
+    computed only once that bound comes within a step of ``max_move``.  The velocities ``v``
+    and ``state`` = (dt, α, steps since the last uphill step, the time-step bound, steps
+    done) are updated in place, so that a minimisation continues across calls and rebuilds
+    of the Verlet list instead of restarting from rest with a short step.
 
     Returns (steps, converged)."""
     N = x.shape[0]
@@ -324,11 +334,12 @@ def _fire(
     sums = np.zeros((n, 4))
     k = np.zeros(N)
     x0 = x.copy()
-    cap = 0.05 * R_min
-    dt, dt_max, alpha, n_pos = state[0], 0.1, state[1], int(state[2])
+    travel = 0.0
+    cap = _STEP_CAP * R_min
+    dt, alpha, n_pos, dt_max, done = state[0], state[1], int(state[2]), state[3], int(state[4])
     for step in range(max_steps):
-        state[0], state[1], state[2] = dt, alpha, n_pos
-        if step % 64 == 0:
+        state[0], state[1], state[2], state[3], state[4] = dt, alpha, n_pos, dt_max, done + step
+        if (done + step) % 64 == 0:
             _stiffness(x, R, die_radius, height, i, j, ps, ws, k)
             bound = 2.0 * np.max(k)
             if bound > 0.0:
@@ -368,17 +379,16 @@ def _fire(
         scale = cap / (dt * fastest) if dt * fastest > cap else 1.0
         for b in numba.prange(n):
             _drift(x, v, scale, dt, b * N // n, (b + 1) * N // n)
-        if step % 64 == 0:
-            moved = 0.0
-            for a in range(N):
-                d = (
-                    (x[a, 0] - x0[a, 0]) ** 2
-                    + (x[a, 1] - x0[a, 1]) ** 2
-                    + (x[a, 2] - x0[a, 2]) ** 2
-                )
-                moved = max(moved, d)
-            if np.sqrt(moved) > max_move:
+        # no particle has moved by more than ``travel`` (the sum of the largest moves of a
+        # step); once that could pass max_move less a step, the real largest move decides
+        travel += scale * dt * fastest
+        if travel > max_move - cap:
+            travel = _largest_move(x, x0)
+            if travel > max_move - cap:
+                state[0], state[1], state[2], state[3] = dt, alpha, n_pos, dt_max
+                state[4] = done + step + 1
                 return step, False
+    state[0], state[1], state[2], state[3], state[4] = dt, alpha, n_pos, dt_max, done + max_steps
     return max_steps, False
 
 
@@ -660,7 +670,7 @@ def relax(
     skin = float(R.min())
     x = np.array(x, dtype=float)
     v = np.zeros_like(x)
-    state = np.array([0.02, 0.1, 0.0])
+    state = np.array([0.02, 0.1, 0.0, 0.1, 0.0])
     S, Y = np.zeros((memory, *x.shape)), np.zeros((memory, *x.shape))
     rho, pairs = np.zeros(memory), np.zeros(2)
     done = 0
@@ -670,12 +680,14 @@ def relax(
     change, chunk = 0.0, max_steps
     built, moved = None, 0.0
     while done < max_steps:
-        # the Verlet list holds while no particle has moved by a quarter of the skin since it
-        # was built (a particle may then move by the rest of half the skin); followed shifts
-        # return after a few steps, far more often than the list needs a rebuild
+        # the Verlet list holds while no particle has moved by half the skin since it was
+        # built: a call stops before a particle could move past that (``max_move``), and the
+        # list is rebuilt once one is within two largest steps of it.  Followed shifts return
+        # after a few steps, and a fixed quarter of the skin rebuilt the list (and the
+        # shifts' contacts) about twice as often
         if built is not None:
             moved = float(np.sqrt(np.max(np.sum((x - built) ** 2, axis=1), initial=0.0)))
-        if built is None or moved >= 0.25 * skin:
+        if built is None or moved >= 0.5 * skin - 2.0 * _STEP_CAP * skin:
             i, j = _candidates(x, R, skin)
             built, moved = x.copy(), 0.0
             if shift is None:

@@ -179,6 +179,48 @@ def test_relax_rejects_an_unknown_method():
         J.relax(s.position, s.radius, packing.die_radius, packing.height, f_tol=1.0, method="cg")
 
 
+def _violent_start(n=40, squeeze=0.8):
+    """A random packing squeezed by 20 %: deep overlaps, fast rearrangements."""
+    packing = random_packing(n, seed=0)
+    R = packing.spheres.radius
+    x = packing.spheres.position.copy()
+    x[:, 2] *= squeeze
+    return x, R, packing.die_radius, squeeze * packing.height
+
+
+def _fire_calls(x, R, die_radius, h, i, j, chunks, max_move=np.inf):
+    """FIRE from rest in calls of ``chunks`` steps, carrying the velocities and the state."""
+    v, state = np.zeros_like(x), np.array([0.02, 0.1, 0.0, 0.1, 0.0])
+    ps, ws = np.zeros(i.size), np.zeros((len(R), 3))
+    for steps in chunks:
+        done, _ = J._fire(x, v, state, R, die_radius, h, i, j, ps, ws, 0.0, max_move, steps)
+    return x, done
+
+
+def test_fire_in_short_calls_follows_the_trajectory_of_one_call():
+    """The followed shifts run FIRE in calls of a few steps: the state carried across them
+    (time step, its bound, the count of steps that times the stiffness refresh) makes the
+    split run the same dynamics as one call."""
+    x, R, die_radius, h = _violent_start()
+    i, j = J._candidates(x, R, 10.0 * R.max())  # no particle leaves this list
+    one, _ = _fire_calls(x.copy(), R, die_radius, h, i, j, [300])
+    split, _ = _fire_calls(x.copy(), R, die_radius, h, i, j, [7, 5] * 25)
+    assert np.abs(one - x).max() > R.min()  # the particles did move
+    np.testing.assert_allclose(split, one, rtol=0.0, atol=1e-12 * R.min())
+
+
+def test_fire_stops_before_a_particle_moves_past_max_move():
+    """The Verlet list of :func:`relax` stays valid: a FIRE call returns before any particle
+    is farther than ``max_move`` from where it started, even from deep overlaps."""
+    x, R, die_radius, h = _violent_start()
+    i, j = J._candidates(x, R, R.min())
+    max_move = 0.3 * R.min()
+    y, steps = _fire_calls(x.copy(), R, die_radius, h, i, j, [100_000], max_move)
+    assert steps < 100_000
+    moved = np.linalg.norm(y - x, axis=1).max()
+    assert max_move - 2 * J._STEP_CAP * R.min() < moved <= max_move
+
+
 def _compressed(n=30, seed=3, squeeze=0.97):
     packing = random_packing(n, seed=seed)
     walls = die_walls(packing.die_radius, squeeze * packing.height)
