@@ -606,7 +606,8 @@ every 100 steps a particle in the corner of the die and a punch kept oscillating
 residual 1.5e-2 after 200,000 steps), while with 20 it settled to 1e-6 in 10,000 steps.  At
 relative density 0.86 every 20 steps also oscillated (residual 0.05-0.3 over 20,000 steps,
 thousands of contacts), every 5 steps settled: :class:`_UpdateInterval` halves the interval
-whenever the residual stops falling."""
+whenever the residual stops falling.  (These were measured with half the change of the shifts
+applied at each update, :data:`FOLLOW_MIXING`.)"""
 
 FOLLOW_PATIENCE = 100
 """Updates without a new low of the contact-law residual after which the interval halves.
@@ -626,12 +627,20 @@ by 0.8 per 100 updates, far slower than the Newton iterations that remove it); a
 fixed point failed from 1e-4 (and from 1e-3) and converged after the dynamics had gone on to
 1e-6."""
 
-FOLLOW_MIXING = 0.5
-"""Fraction of the change of the shifts applied at each update."""
+FOLLOW_MIXING = 1.0
+"""Fraction of the change of the shifts applied at each update.  Half the change lagged: the
+corrections of successive updates pointed the same way (cosine 0.85-0.95 between them, at
+N = 10,000, relative densities 0.65 and 0.83).  The full change settled the step
+0.83 -> 0.86 at N = 10,000 in 825 updates instead of 2,930 (76 s instead of 124 s), the
+step 0.86 -> 0.90 at N = 1000 in 208 instead of 7,119 (5.0 s instead of 20.1 s), and the
+step 0.646 -> 0.667 at N = 10,000 in 133 s instead of 141 s."""
 
-FOLLOW_STEPS = 20_000
+FOLLOW_STEPS = 40_000
 """FIRE steps at most of the damped nonlocal dynamics (a step that has not settled by then is
-cut back instead)."""
+cut back instead; the count includes one per update of the shifts).  At N = 10,000, relative
+density 0.646 -> 0.667, the rearrangements held the contact-law residual at 1e-3 to 1e-2 for
+5,200 updates (35,000 FIRE steps): with 20,000 the dynamics stopped there, both hand-overs
+failed and the cut-back sub-steps took 128 s each; with 40,000 the step converged in 141 s."""
 
 
 def _die_geometry(walls: list) -> tuple[float, float] | None:
