@@ -640,7 +640,8 @@ FOLLOW_STEPS = 40_000
 cut back instead; the count includes one per update of the shifts).  At N = 10,000, relative
 density 0.646 -> 0.667, the rearrangements held the contact-law residual at 1e-3 to 1e-2 for
 5,200 updates (35,000 FIRE steps): with 20,000 the dynamics stopped there, both hand-overs
-failed and the cut-back sub-steps took 128 s each; with 40,000 the step converged in 141 s."""
+failed and the cut-back sub-steps took 128 s each; with 40,000 the step converged in 141 s
+(with half the change of the shifts at each update; 133 s with :data:`FOLLOW_MIXING` 1)."""
 
 
 def _die_geometry(walls: list) -> tuple[float, float] | None:
