@@ -462,9 +462,7 @@ def solve_step(
     energy = not law.nonlocal_
     coupled = False
     if energy:
-        if not _unloaded(contacts, R_min):
-            x, contacts = _fire_predictor(system, x, contacts, tol)
-        x, contacts, out, res, iterations, unloaded = _minimise_energy(
+        x, contacts, out, res, iterations, unloaded = _relax_and_minimise(
             system,
             x,
             contacts,
@@ -669,6 +667,7 @@ def _fire_predictor(
     start_tol: float = FIRE_TOL,
     coupled: _System | None = None,
     follow_tol: float = FOLLOW_TOL[0],
+    fire_tol: float = FIRE_TOL,
 ):
     r"""Relax a Hertz step in a die by FIRE before Newton (the rearrangements of the step).
 
@@ -676,11 +675,11 @@ def _fire_predictor(
     Eqs 1.1-1.2 up to a constant factor (pair :math:`E^* = E/2(1-\nu^2)`, rigid wall twice
     that), so its minimiser is the Hertz equilibrium.  FIRE (compiled) finds it through the
     rearrangements of a load step far more cheaply than Newton iterations, whose trust region
-    must follow every change of the contact network; it stops at :data:`FIRE_TOL` of the mean
+    must follow every change of the contact network; it stops at ``fire_tol`` of the mean
     contact force, once no contact is closed by more than :data:`_TOUCH` of the smallest
     radius (the walls leave the packing unloaded) or after :data:`FIRE_STEPS`, and the
     trust-region Newton method converges from there.  Other walls,
-    mixtures or a start already within :data:`FIRE_TOL` are returned unchanged.
+    mixtures or a start already within ``start_tol`` are returned unchanged.
 
     With a held shift of the approaches (the nonlocal fixed point, :func:`_nonlocal_fixed_point`)
     FIRE minimises the shifted overlaps, the same energy of the one-term law; with curvature
@@ -711,7 +710,7 @@ def _fire_predictor(
         s.radius,
         *geometry,
         f_tol=1e-14 * R_min,
-        rel_tol=FIRE_TOL,
+        rel_tol=fire_tol,
         max_steps=FIRE_STEPS if coupled is None else FOLLOW_STEPS,
         zero=_TOUCH * R_min,
         method=PREDICTOR,
@@ -892,7 +891,12 @@ def _newton_system(
     return H, g, solver.preconditioner(M), rattler
 
 
-def _minimise_energy(
+NEWTON_PATIENCE = 10
+"""Newton iterations after a FIRE hand-over without halving the best residual, after which
+FIRE takes over again (:func:`_relax_and_minimise`)."""
+
+
+def _relax_and_minimise(
     system: _System,
     x: NDArray,
     contacts: Contacts,
@@ -904,6 +908,61 @@ def _minimise_energy(
     R_min: float,
     regularisation: float,
 ):
+    """FIRE (:func:`_fire_predictor`), then trust-region Newton (:func:`_minimise_energy`).
+
+    FIRE can hand over near a saddle of the energy: at N = 10,000 the Newton iterations then
+    followed the unstable direction in trust regions of about 1e-5 mm, 96 iterations (31 s)
+    from a residual of 1e-6.  So after a hand-over Newton stops once :data:`NEWTON_PATIENCE`
+    iterations have not halved its best residual, and FIRE continues to a tenth of the
+    residual reached; Newton without that limit finishes when FIRE no longer moves the
+    particles (another wall geometry, mixtures, or a start within the FIRE tolerance).  The
+    preconditioner is rebuilt after FIRE has moved them (one kept from the previous load step
+    gave a first trust radius 40 times too small).
+
+    Returns
+    -------
+    x, contacts, out, residual, iterations, unloaded
+    """
+    fire_tol, iterations = FIRE_TOL, 0
+    while True:
+        relaxed = x
+        if not _unloaded(contacts, R_min):
+            relaxed, contacts = _fire_predictor(
+                system, x, contacts, tol, fire_tol, fire_tol=fire_tol
+            )
+        hand_over = relaxed is not x
+        solver.stale = solver.stale or hand_over
+        x, contacts, out, res, its, unloaded = _minimise_energy(
+            system,
+            relaxed,
+            contacts,
+            solver,
+            tol=tol,
+            max_iter=max_iter - iterations,
+            longest_move=longest_move,
+            R_min=R_min,
+            regularisation=regularisation,
+            patience=NEWTON_PATIENCE if hand_over else None,
+        )
+        iterations += its
+        if not hand_over or res <= tol or unloaded or iterations >= max_iter:
+            return x, contacts, out, res, iterations, unloaded
+        fire_tol = max(0.1 * min(fire_tol, res), tol)
+
+
+def _minimise_energy(
+    system: _System,
+    x: NDArray,
+    contacts: Contacts,
+    solver: LinearSolver,
+    *,
+    tol: float,
+    max_iter: int,
+    longest_move: float,
+    R_min: float,
+    regularisation: float,
+    patience: int | None = None,
+):
     r"""Trust-region Newton minimisation of the Hertz energy (see :mod:`._trust`).
 
     Each iteration solves the trust-region subproblem with the consistent Hessian
@@ -911,9 +970,16 @@ def _minimise_energy(
     :func:`_forcing`), preconditioned with the positive semi-definite stiffness
     ``geometric="psd"`` (plus :math:`\mu` times the mean contact stiffness); a step moves no
     particle further than ``longest_move``.  The step is accepted when the energy decrease is
-    at least 5 % of the model's, or, once the predicted decrease is below the round-off of the
-    energy, when the force residual decreases.  A rattler (no closed contact) is held in place
-    by identity rows.
+    at least 5 % of the model's.  Once the predicted decrease is below the round-off of the
+    energy, the decrease is measured from the forces instead, by the trapezoidal rule of
+    :math:`U(\mathbf{x}+\mathbf{p}) - U(\mathbf{x}) = -\int_0^1 \mathbf{r}(\mathbf{x}+s
+    \mathbf{p})\cdot\mathbf{p}\,\mathrm ds \approx -\tfrac12(\mathbf{r}_0+\mathbf{r}_1)
+    \cdot\mathbf{p}` (exact for a quadratic energy), so the trust region keeps its usual
+    rules.  (The energy difference reads 0 there; accepting a step only when it decreased the
+    force residual left a 10,000-sphere step stalled at 1e-6 for 200 iterations, its trust
+    radius shrinking, after a multigrid hierarchy kept from the previous load step gave a first
+    radius 40 times too small.)  A rattler (no closed contact) is held in place by identity
+    rows.
 
     Returns
     -------
@@ -924,7 +990,12 @@ def _minimise_energy(
     unloaded = _unloaded(contacts, R_min)
     iterations = 0
     delta = None
+    best, best_iteration = res, 0
     while res > tol and iterations < max_iter and not unloaded:
+        if res < 0.5 * best:
+            best, best_iteration = res, iterations
+        elif patience is not None and iterations - best_iteration >= patience:
+            break
         iterations += 1
         H, g, precondition, rattler = _newton_system(
             system, x, contacts, out, solver, regularisation, R_min
@@ -954,13 +1025,14 @@ def _minimise_energy(
         c_try = system.contacts(x_try)
         trial = system.evaluate(x_try, None, c_try, False, energy=True)
         U0, U1 = out["U"], trial["U"]
-        ratio = (U0 - U1) / predicted if predicted > 0.0 else -np.inf
+        decrease = U0 - U1
         roundoff = predicted <= 1e-11 * abs(U0)
-        accept = ratio > 0.05 or (
-            roundoff and np.linalg.norm(trial["r"]) < np.linalg.norm(out["r"])
-        )
-        good = accept if roundoff else ratio > 0.75
-        if not accept or (not roundoff and ratio < 0.25):
+        if roundoff:
+            decrease = 0.5 * float((out["r"] + trial["r"]) @ p)
+        ratio = decrease / predicted if predicted > 0.0 else -np.inf
+        accept = ratio > 0.05
+        good = ratio > 0.75
+        if ratio < 0.25:
             delta = 0.25 * norm_M
         elif good and boundary:
             delta = 2.0 * delta

@@ -138,3 +138,69 @@ def test_multigrid_preconditioner_is_the_same_in_every_run():
         assert len(solver.hierarchy.levels) > 1
         assert np.random.rand() == untouched  # noqa: NPY002
     assert np.array_equal(applied[0], applied[1])
+
+
+class _StalePreconditioner(LinearSolver):
+    """A preconditioner far too weak for the stiffness (as a multigrid hierarchy kept from an
+    earlier load step can be): its gradient step, the first trust radius, is tiny."""
+
+    def preconditioner(self, M):
+        scale = 1e-12 / float(M.diagonal().max())
+        return lambda r: scale * r
+
+
+def test_newton_converges_from_steps_below_the_round_off_of_the_energy():
+    """Near equilibrium a short step changes the energy by less than its round-off; the
+    decrease is then measured from the forces (trapezoidal rule), so the trust region grows
+    back. Measured as an energy difference it read 0, every step was rejected and the radius
+    shrank for 200 iterations (N = 10,000, from a residual of 1e-6)."""
+    packing = random_packing(40, seed=0)
+    walls = die_walls(packing.die_radius, 0.96 * packing.height)
+    s = packing.spheres
+    x = s.position * np.array([1.0, 1.0, 0.96])
+    law = ContactLaw("hertz")
+    ref = S.solve_step(Spheres(x, s.radius, s.E, s.nu), walls, law, tol=1e-12)
+    R_min = float(s.radius.min())
+    start = ref.position + 1e-9 * R_min * np.random.default_rng(1).normal(size=x.shape)
+    system = S._System(Spheres(start, s.radius, s.E, s.nu), walls, law, 0.5 * R_min)
+    contacts = system.contacts(start.copy())
+    out = system.evaluate(start.copy(), None, contacts, False, energy=True)
+    assert S.relative_residual(out["r"], None, out["P"]) > 1e-7
+    *_, res, iterations, _ = S._minimise_energy(
+        system,
+        start.copy(),
+        contacts,
+        _StalePreconditioner(),
+        tol=1e-11,
+        max_iter=200,
+        longest_move=0.25 * R_min,
+        R_min=R_min,
+        regularisation=1e-9,
+    )
+    assert res <= 1e-11
+    assert iterations < 100
+
+
+def test_newton_stalled_after_fire_hands_back_to_fire_and_the_step_converges(monkeypatch):
+    """A Newton polish that does not halve its residual in NEWTON_PATIENCE iterations (here:
+    a useless preconditioner, at N = 10,000 a saddle) returns to FIRE at a tighter tolerance."""
+    packing = random_packing(40, seed=0)
+    walls = die_walls(packing.die_radius, 0.96 * packing.height)
+    s = packing.spheres
+    start = Spheres(s.position * np.array([1.0, 1.0, 0.96]), s.radius, s.E, s.nu)
+    tolerances = []
+    fire = S._fire_predictor
+
+    def counted(*args, fire_tol=S.FIRE_TOL, **kwargs):
+        tolerances.append(fire_tol)
+        return fire(*args, fire_tol=fire_tol, **kwargs)
+
+    monkeypatch.setattr(S, "_fire_predictor", counted)
+    law = ContactLaw("hertz")
+    result = S.solve_step(start, walls, law, tol=1e-9, linear_solver=_StalePreconditioner())
+    assert result.converged
+    assert tolerances[0] == S.FIRE_TOL
+    assert len(tolerances) >= 2
+    assert all(b <= a for a, b in zip(tolerances, tolerances[1:], strict=False))
+    assert tolerances[1] < S.FIRE_TOL
+    assert tolerances[-1] >= 1e-9
