@@ -46,13 +46,29 @@ overlaps at the start must not fling particles through a wall)."""
 
 
 def _candidates(x: NDArray, R: NDArray, skin: float) -> tuple[NDArray, NDArray]:
+    """Pairs ``i < j`` whose gap is below ``skin`` (the Verlet list of :func:`relax`)."""
     pairs = cKDTree(x).query_pairs(2.0 * R.max() + skin, output_type="ndarray")
     if pairs.size == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     i, j = pairs[:, 0], pairs[:, 1]
-    d = np.linalg.norm(x[j] - x[i], axis=1)
-    keep = d < R[i] + R[j] + skin
+    keep = _within(x, R, i, j, skin)
     return i[keep], j[keep]
+
+
+@numba.njit(cache=True)
+def _within(x, R, i, j, skin):
+    """Pairs closer than ``R_i + R_j + skin`` (compiled: at N = 10,000 the NumPy filter of the
+    100,000 pairs of the tree's query took 8 ms, as long as the query)."""
+    keep = np.empty(i.shape[0], np.bool_)
+    for m in range(i.shape[0]):
+        a, b = i[m], j[m]
+        s2 = 0.0
+        for c in range(3):
+            d = x[b, c] - x[a, c]
+            s2 += d * d
+        reach = R[a] + R[b] + skin
+        keep[m] = s2 < reach * reach
+    return keep
 
 
 @numba.njit(cache=True)

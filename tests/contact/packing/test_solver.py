@@ -47,6 +47,23 @@ def test_jacobian_matches_finite_differences(kind, terms):
     np.testing.assert_allclose(J, J_fd, atol=1e-6 * np.abs(J).max())
 
 
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(2, 80), st.floats(0.0, 0.3))
+def test_verlet_list_holds_exactly_the_pairs_within_the_skin(seed, n, skin):
+    """Against all pairs: polydisperse radii (the tree's query radius is that of the two
+    largest), gaps below the skin, each pair once with i < j."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-1.0, 1.0, (n, 3))
+    R = rng.uniform(0.05, 0.3, n)
+    i, j = J._candidates(x, R, skin)
+    a, b = np.triu_indices(n, 1)
+    gap = np.linalg.norm(x[a] - x[b], axis=1) - R[a] - R[b]
+    expected = {(p, q) for p, q, g in zip(a, b, gap, strict=True) if g < skin}
+    assert np.all(i < j)
+    assert len(set(zip(i.tolist(), j.tolist(), strict=True))) == i.size
+    assert set(zip(i.tolist(), j.tolist(), strict=True)) == expected
+
+
 def test_packing_forces_match_finite_differences_of_the_energy():
     rng = np.random.default_rng(1)
     n = 12
