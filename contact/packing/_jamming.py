@@ -33,7 +33,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
+
+from ._contacts import candidate_pairs
 
 __all__ = ["jam", "relax"]
 
@@ -43,32 +44,6 @@ _REL_TOL = 1e-3
 _STEP_CAP = 0.05
 """Largest move of a particle in one FIRE step, relative to the smallest radius (deep random
 overlaps at the start must not fling particles through a wall)."""
-
-
-def _candidates(x: NDArray, R: NDArray, skin: float) -> tuple[NDArray, NDArray]:
-    """Pairs ``i < j`` whose gap is below ``skin`` (the Verlet list of :func:`relax`)."""
-    pairs = cKDTree(x).query_pairs(2.0 * R.max() + skin, output_type="ndarray")
-    if pairs.size == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    i, j = pairs[:, 0], pairs[:, 1]
-    keep = _within(x, R, i, j, skin)
-    return i[keep], j[keep]
-
-
-@numba.njit(cache=True)
-def _within(x, R, i, j, skin):
-    """Pairs closer than ``R_i + R_j + skin`` (compiled: at N = 10,000 the NumPy filter of the
-    100,000 pairs of the tree's query took 8 ms, as long as the query)."""
-    keep = np.empty(i.shape[0], np.bool_)
-    for m in range(i.shape[0]):
-        a, b = i[m], j[m]
-        s2 = 0.0
-        for c in range(3):
-            d = x[b, c] - x[a, c]
-            s2 += d * d
-        reach = R[a] + R[b] + skin
-        keep[m] = s2 < reach * reach
-    return keep
 
 
 @numba.njit(cache=True)
@@ -614,7 +589,7 @@ def _lbfgs(
 
 
 def _max_overlap(x: NDArray, R: NDArray, die_radius: float, height: float) -> float:
-    i, j = _candidates(x, R, 0.0)
+    i, j = candidate_pairs(x, R, 0.0)
     worst = np.max(R[i] + R[j] - np.linalg.norm(x[j] - x[i], axis=1), initial=0.0)
     r = np.hypot(x[:, 0], x[:, 1])
     walls = np.concatenate([R + r - die_radius, R - x[:, 2], x[:, 2] + R - height])
@@ -704,7 +679,7 @@ def relax(
         if built is not None:
             moved = float(np.sqrt(np.max(np.sum((x - built) ** 2, axis=1), initial=0.0)))
         if built is None or moved >= 0.5 * skin - 2.0 * _STEP_CAP * skin:
-            i, j = _candidates(x, R, skin)
+            i, j = candidate_pairs(x, R, skin)
             built, moved = x.copy(), 0.0
             if shift is None:
                 ps, ws = np.zeros(i.shape[0]), np.zeros((x.shape[0], 3))

@@ -61,6 +61,7 @@ from ._contacts import (
     CYLINDER,
     PAIR,
     Contacts,
+    candidate_pairs,
     compliance_and_slope,
     contact_key,
     detect_contacts,
@@ -270,9 +271,7 @@ class _System:
     def contacts(self, x: NDArray) -> Contacts:
         moved = np.inf if self.anchor is None else np.max(np.abs(x - self.anchor), initial=0.0)
         if self.pairs is None or moved > 0.5 * self.margin:
-            from ._contacts import _pairs
-
-            self.pairs = _pairs(Spheres(x, self.spheres.radius, 1.0, 0.0), self.margin)
+            self.pairs = candidate_pairs(x, self.spheres.radius, self.margin)
             self.anchor = x.copy()
         s = self.spheres
         s.position = x

@@ -14,7 +14,7 @@ from contact.nonlocal_contact import nonlocal_compliance
 from contact.packing import ContactLaw, Spheres
 from contact.packing import _jamming as J
 from contact.packing import _solver as S
-from contact.packing._contacts import nonlocal_sum, triplets
+from contact.packing._contacts import candidate_pairs, nonlocal_sum, triplets
 from contact.packing._die import die_compaction, die_walls, random_packing
 
 
@@ -55,7 +55,7 @@ def test_verlet_list_holds_exactly_the_pairs_within_the_skin(seed, n, skin):
     rng = np.random.default_rng(seed)
     x = rng.uniform(-1.0, 1.0, (n, 3))
     R = rng.uniform(0.05, 0.3, n)
-    i, j = J._candidates(x, R, skin)
+    i, j = candidate_pairs(x, R, skin)
     a, b = np.triu_indices(n, 1)
     gap = np.linalg.norm(x[a] - x[b], axis=1) - R[a] - R[b]
     expected = {(p, q) for p, q, g in zip(a, b, gap, strict=True) if g < skin}
@@ -69,7 +69,7 @@ def test_packing_forces_match_finite_differences_of_the_energy():
     n = 12
     x = rng.uniform([-0.4, -0.4, 0.1], [0.4, 0.4, 0.9], (n, 3))
     R = rng.uniform(0.2, 0.3, n)
-    i, j = J._candidates(x, R, 0.1)
+    i, j = candidate_pairs(x, R, 0.1)
     F = np.zeros_like(x)
     U0 = J._forces(x, R, 0.6, 1.0, i, j, F)
     assert U0 > 0.0
@@ -177,11 +177,11 @@ def test_relax_reaches_a_force_balanced_minimum(method):
     x = packing.spheres.position.copy()
     x[:, 2] *= 0.97
     h = 0.97 * packing.height
-    i, j = J._candidates(x, R, R.min())
+    i, j = candidate_pairs(x, R, R.min())
     F = np.zeros_like(x)
     U_start = J._forces(x, R, packing.die_radius, h, i, j, F)
     y, _ = J.relax(x, R, packing.die_radius, h, f_tol=1e-14 * R.min(), rel_tol=1e-7, method=method)
-    i, j = J._candidates(y, R, R.min())
+    i, j = candidate_pairs(y, R, R.min())
     local = np.empty((J._PAIR_BLOCKS, len(R), 3))
     ps, ws = np.zeros(i.size), np.zeros((len(R), 3))
     U, mean_force, _ = J._overlap_forces(y, R, packing.die_radius, h, i, j, ps, ws, F, local)
@@ -219,7 +219,7 @@ def test_fire_in_short_calls_follows_the_trajectory_of_one_call():
     (time step, its bound, the count of steps that times the stiffness refresh) makes the
     split run the same dynamics as one call."""
     x, R, die_radius, h = _violent_start()
-    i, j = J._candidates(x, R, 10.0 * R.max())  # no particle leaves this list
+    i, j = candidate_pairs(x, R, 10.0 * R.max())  # no particle leaves this list
     one, _ = _fire_calls(x.copy(), R, die_radius, h, i, j, [300])
     split, _ = _fire_calls(x.copy(), R, die_radius, h, i, j, [7, 5] * 25)
     assert np.abs(one - x).max() > R.min()  # the particles did move
@@ -230,7 +230,7 @@ def test_fire_stops_before_a_particle_moves_past_max_move():
     """The Verlet list of :func:`relax` stays valid: a FIRE call returns before any particle
     is farther than ``max_move`` from where it started, even from deep overlaps."""
     x, R, die_radius, h = _violent_start()
-    i, j = J._candidates(x, R, R.min())
+    i, j = candidate_pairs(x, R, R.min())
     max_move = 0.3 * R.min()
     y, steps = _fire_calls(x.copy(), R, die_radius, h, i, j, [100_000], max_move)
     assert steps < 100_000
@@ -444,7 +444,7 @@ def test_followed_shifts_step_towards_the_n_term_nonlocal_force(terms):
     c = held.contacts(x)
     held.set_shift(c, 0.3 * c.gamma[c.gamma > 0].mean() * rng.uniform(-1.0, 1.0, len(c)))
     follow = S._FollowedShifts(coupled, held)
-    i, j = J._candidates(x, R, R.min())
+    i, j = candidate_pairs(x, R, R.min())
     for moved in (False, True, True):
         if moved:
             x = x + rng.uniform(-0.02, 0.02, x.shape) * R.min()
