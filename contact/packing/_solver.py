@@ -978,7 +978,8 @@ def _minimise_energy(
     force residual left a 10,000-sphere step stalled at 1e-6 for 200 iterations, its trust
     radius shrinking, after a multigrid hierarchy kept from the previous load step gave a first
     radius 40 times too small.)  A rattler (no closed contact) is held in place by identity
-    rows.
+    rows.  With ``patience``, the iteration also stops once that many iterations have not
+    halved its best residual (:func:`_relax_and_minimise`).
 
     Returns
     -------
