@@ -155,9 +155,7 @@ def detect_contacts(
     Contacts
     """
     x, R = spheres.position, spheres.radius
-    i_p, j_p = (
-        candidate_pairs(spheres.position, spheres.radius, margin) if pairs is None else pairs
-    )
+    i_p, j_p = candidate_pairs(x, R, margin) if pairs is None else pairs
     parts = [(i_p, j_p, -np.ones_like(i_p), np.full(i_p.shape, PAIR))]
     for w, wall in enumerate(walls):
         if isinstance(wall, Plane):

@@ -583,7 +583,8 @@ punch strain spent 200 iterations (266 s) stalled near a relative residual of 6e
 cut-back, while the halved steps converged in 10-19 iterations."""
 
 FIRE_TOL = 1e-6
-"""Relative force residual to which FIRE relaxes a Hertz step before the Newton iterations."""
+"""Relative force residual to which FIRE relaxes a Hertz step before the Newton iterations
+(the first hand-over; :func:`_relax_and_minimise` may continue FIRE to tighter ones)."""
 
 FIRE_STEPS = 200_000
 """FIRE steps at most (a cap of 20,000 left rearrangements to Newton and was far slower)."""
@@ -910,7 +911,7 @@ def _relax_and_minimise(
     """FIRE (:func:`_fire_predictor`), then trust-region Newton (:func:`_minimise_energy`).
 
     FIRE can hand over near a saddle of the energy: at N = 10,000 the Newton iterations then
-    followed the unstable direction in trust regions of about 1e-5 mm, 96 iterations (31 s)
+    followed the unstable direction in trust regions of about 1e-5 mm, 96 iterations (45 s)
     from a residual of 1e-6.  So after a hand-over Newton stops once :data:`NEWTON_PATIENCE`
     iterations have not halved its best residual, and FIRE continues to a tenth of the
     residual reached; Newton without that limit finishes when FIRE no longer moves the
