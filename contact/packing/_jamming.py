@@ -26,6 +26,12 @@ without inertia, it stops in other, higher-energy minima (+10 % elastic energy a
 10,000).  FIRE stays the default: in the 10,000-sphere comparison with LAMMPS's damped
 dynamics its punch pressure stayed within 4.1 % at the rate-independent densities, that of
 L-BFGS within 5.3 % (the two compax curves differ by 1-2 %, about the scatter of a path).
+Preconditioned L-BFGS (initial inverse Hessian one multigrid V-cycle of the normal contact
+stiffness plus 0.1 of the mean contact stiffness, rebuilt every 20 iterations) needed 1,765
+iterations for a 10,000-sphere load step against 15,891 FIRE steps, but took 119 s against
+24 s (one thread; a V-cycle costs as much as 16 FIRE steps), and it too stopped in a higher
+minimum (+1.5 % energy, +1.3 % punch force); with a shift of 1e-4 of the mean stiffness it
+had not converged after 14,000 iterations.
 """
 
 from __future__ import annotations
@@ -300,7 +306,9 @@ def _fire(
     refresh at every call cost a third of the time of the steps at N = 10,000): stable for
     unit masses whatever the overlaps, and about ten times longer than a fixed step of 0.1
     for the overlaps of a compaction.  (Masses scaled by each particle's stiffness, a Jacobi
-    preconditioning, took twice as many steps.)
+    preconditioning, took twice as many steps.  FIRE 2.0's initial delay and half step back
+    after an uphill step (Guénolé et al. 2020) took 219,795 steps against 192,348 over five
+    10,000-sphere load steps: 11,604 against 15,891 in one, 123,694 against 82,195 in another.)
 
     Stops at ``max|F| < f_tol``, at ``max|F| < rel_tol`` times the mean force of the closed
     contacts (a jammed minimum), once the largest overlap is below ``zero`` (an unjammed
