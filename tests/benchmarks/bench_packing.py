@@ -48,8 +48,10 @@ RATE_CHECK_DENSITY = 0.72
 packing is a transient of jamming (at 10,000 spheres it fell below 1 % by 0.70)."""
 
 
-STEP_COST_BUDGET_S = 1800.0
-"""Wall time after which a step-only run stops (its cost is then nan: not measured)."""
+STEP_COST_BUDGET_S = 7200.0
+"""Wall time after which a step-only run stops (its cost is then nan: not measured).  At
+N = 100,000 (2 cores) the first three load steps took 1943, 1262 and 696 s, after 41 min of
+jamming on one core; with the former 1800 s the run stopped after the first step."""
 
 
 class _StepTimer:
