@@ -180,10 +180,7 @@ def detect_contacts(
         effective_modulus(E[i], nu[i], E[jj], nu[jj]),
         effective_modulus(E[i], nu[i], np.inf, 0.0),
     )
-    # the sums of Eq. 2.21 from each particle's terms R^(1-2k) (a wall's are 0): the same
-    # values as from both radii of every contact, at a gather's cost instead of C·n powers
-    own = curvature_coefficients(R, np.inf, terms).reshape(-1, terms)
-    coeffs = own[i] + np.where(is_pair[:, None], own[jj], 0.0)
+    R2 = np.where(is_pair, R[jj], np.inf)
     C = i.shape[0]
     contacts = Contacts(
         i=i,
@@ -194,7 +191,7 @@ def detect_contacts(
         d=np.zeros(C),
         gamma=np.zeros(C),
         E_star=E_star,
-        coeffs=coeffs,
+        coeffs=curvature_coefficients(R[i], R2, terms).reshape(-1, terms),
     )
     refresh_geometry(contacts, x, R, walls)
     return contacts

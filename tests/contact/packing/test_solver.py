@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from contact.curvature import corrected_contact, curvature_coefficients
+from contact.curvature import corrected_contact
 from contact.nonlocal_contact import nonlocal_compliance
 from contact.packing import ContactLaw, Spheres
 from contact.packing import _jamming as J
@@ -62,20 +62,6 @@ def test_verlet_list_holds_exactly_the_pairs_within_the_skin(seed, n, skin):
     assert np.all(i < j)
     assert len(set(zip(i.tolist(), j.tolist(), strict=True))) == i.size
     assert set(zip(i.tolist(), j.tolist(), strict=True)) == expected
-
-
-@settings(max_examples=30, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.integers(1, 40), st.integers(1, 4))
-def test_contact_curvature_sums_are_those_of_both_radii(seed, n, terms):
-    """Eq. 2.21 for every candidate contact: A_k = R1^(1-2k) + R2^(1-2k), a wall flat (R2 = inf),
-    to the last bit (detect_contacts sums per-particle terms)."""
-    rng = np.random.default_rng(seed)
-    x = rng.uniform([-0.6, -0.6, 0.0], [0.6, 0.6, 1.0], (n, 3))
-    R = rng.uniform(0.05, 0.3, n)
-    c = S.detect_contacts(Spheres(x, R, 1.0, 0.3), die_walls(0.8, 1.0), terms, 0.5)
-    other = np.where(c.j >= 0, R[np.maximum(c.j, 0)], np.inf)
-    assert np.any(c.j < 0)
-    np.testing.assert_array_equal(c.coeffs, curvature_coefficients(R[c.i], other, terms))
 
 
 def test_packing_forces_match_finite_differences_of_the_energy():
