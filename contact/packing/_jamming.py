@@ -27,11 +27,13 @@ without inertia, it stops in other, higher-energy minima (+10 % elastic energy a
 dynamics its punch pressure stayed within 4.1 % at the rate-independent densities, that of
 L-BFGS within 5.3 % (the two compax curves differ by 1-2 %, about the scatter of a path).
 Preconditioned L-BFGS (initial inverse Hessian one multigrid V-cycle of the normal contact
-stiffness plus 0.1 of the mean contact stiffness, rebuilt every 20 iterations) needed 1,765
-iterations for a 10,000-sphere load step against 15,891 FIRE steps, but took 119 s against
-24 s (one thread; a V-cycle costs as much as 16 FIRE steps), and it too stopped in a higher
-minimum (+1.5 % energy, +1.3 % punch force); with a shift of 1e-4 of the mean stiffness it
-had not converged after 14,000 iterations.
+stiffness plus 0.1 of the mean contact stiffness, rebuilt every 20 iterations) needs fewer
+iterations, and they grow more slowly with N: over the first three load steps of the die
+compaction, 1,591 per step at N = 1000 and 4,429 at N = 10,000 (N^0.44), against 5,343 and
+31,913 FIRE steps (N^0.78).  But an iteration costs as much as 23-45 FIRE steps (one
+thread; the V-cycle alone 11-16), so at N = 10,000 it was 3.9-5 times slower, and it stops in
+other minima (-38 % to +3.5 % energy, -25 % to +3.6 % punch force); with a shift of 1e-4 of
+the mean stiffness it had not converged after 14,000 iterations.
 """
 
 from __future__ import annotations
