@@ -7,7 +7,7 @@ analytic sparse Jacobian.
 """
 
 from ._contacts import Contacts, detect_contacts, effective_radius, impinged_pairs
-from ._die import Packing, die_compaction, die_walls, random_packing
+from ._die import Packing, die_compaction, die_walls, random_packing, spatial_order
 from ._march import march
 from ._model import ContactLaw, CylindricalDie, Plane, Spheres
 from ._single import CONFIGURATIONS, single_particle, single_particle_walls
@@ -33,4 +33,5 @@ __all__ = [
     "single_particle",
     "single_particle_walls",
     "solve_step",
+    "spatial_order",
 ]

@@ -15,7 +15,7 @@ from contact.packing import ContactLaw, Spheres
 from contact.packing import _jamming as J
 from contact.packing import _solver as S
 from contact.packing._contacts import candidate_pairs, nonlocal_sum, triplets
-from contact.packing._die import die_compaction, die_walls, random_packing
+from contact.packing._die import die_compaction, die_walls, random_packing, spatial_order
 
 
 @pytest.mark.parametrize(("kind", "terms"), [("hertz", 1), ("nonlocal", 1), ("nonlocal", 3)])
@@ -101,6 +101,23 @@ def test_random_packing_is_just_below_jamming():
         y, R, packing.die_radius, 0.995 * packing.height, f_tol=1e-12 * R.min(), rel_tol=1e-3
     )
     assert worst > 1e-4 * R.min()
+
+
+@pytest.mark.parametrize("jammed", [False, True])
+def test_random_packing_numbers_neighbours_close_together(jammed):
+    packing = random_packing(1500, seed=2, jammed=jammed)
+    x, R = packing.spheres.position, packing.spheres.radius
+    i, j = candidate_pairs(x, R, R.min())
+    # in random order the index distance of two neighbours would be N / 3 on average
+    assert np.mean(np.abs(i - j)) < 0.1 * len(R)
+    assert np.median(np.abs(i - j)) < 0.01 * len(R)
+    order = spatial_order(x)
+    np.testing.assert_array_equal(np.sort(order), np.arange(len(R)))
+    shuffled = np.random.default_rng(0).permutation(len(R))
+    again = shuffled[spatial_order(x[shuffled])]
+    k, m = candidate_pairs(x[again], R[again], R.min())
+    assert np.mean(np.abs(k - m)) < 0.1 * len(R)
+    assert np.median(np.abs(k - m)) < 0.01 * len(R)
 
 
 @pytest.fixture(scope="module")
