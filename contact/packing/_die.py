@@ -61,9 +61,11 @@ def spatial_order(x: NDArray) -> NDArray:
     """Permutation that puts the centres ``x`` in the leaf order of a k-d tree.
 
     Neighbours then lie close in memory, and the contact loops of FIRE read and scatter
-    within the cache: at N = 100,000 a FIRE step took 5.3 ms in this order against 7.3 ms in
-    random order (the force kernel on 500,000 candidate pairs; 0.58 ms at N = 10,000, where
-    all of its arrays fit in the 2-MiB L2 cache of a core).  ``scipy.spatial.cKDTree.indices``.
+    within the cache: at N = 100,000 the force kernel of a FIRE step (500,000 candidate
+    pairs) took 5.3 ms in this order against 7.3 ms in random order (0.58 ms at N = 10,000,
+    where all of its arrays fit in the 2-MiB L2 cache of a core), and a FIRE step of the first
+    Hertz load step, Verlet rebuilds included, 6.9 ms against 8.7-9.8 ms.  The order is that
+    of ``scipy.spatial.cKDTree.indices``.
     """
     return cKDTree(x).indices
 
