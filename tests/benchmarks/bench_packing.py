@@ -51,7 +51,9 @@ packing is a transient of jamming (at 10,000 spheres it fell below 1 % by 0.70).
 STEP_COST_BUDGET_S = 7200.0
 """Wall time after which a step-only run stops (its cost is then nan: not measured).  At
 N = 100,000 (2 cores) the first three load steps took 1943, 1262 and 696 s, after 41 min of
-jamming on one core; with the former 1800 s the run stopped after the first step."""
+jamming on one core; with the former 1800 s the run stopped after the first step.  On the
+packing in spatial order (:func:`contact.packing.spatial_order`) the first step took 3073 s
+(more FIRE steps, each 6.9 ms instead of 8.7-9.8 ms); the other two were not measured."""
 
 
 class _StepTimer:
