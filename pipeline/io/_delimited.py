@@ -2,7 +2,9 @@
 
 Tolerates what machine software writes: a UTF-8 (or UTF-16) byte-order mark, Windows
 code-page text, quoted or unquoted fields, ``,`` ``;`` or tab delimiters, blank lines,
-thousands separators (``"1,234.5"``) and, with ``;`` or tab delimiters, decimal commas.
+thousands separators (``"1,234.5"``) and decimal commas (``"0,25"``, ``"1.234,5"``). The
+decimal mark is a property of the file, found from all its values (`number_format`), never
+guessed cell by cell.
 """
 
 from __future__ import annotations
@@ -17,8 +19,6 @@ import numpy as np
 
 from pipeline._errors import InputError
 
-_THOUSANDS = re.compile(r"[+-]?\d{1,3}(,\d{3})+(\.\d*)?([eE][+-]?\d+)?")
-_DECIMAL_COMMA = re.compile(r"[+-]?\d*,\d+([eE][+-]?\d+)?")
 _SNIFF_LINES = 20
 
 
@@ -95,25 +95,123 @@ def _sniff(lines: list[str]) -> str:
     return max(counts, key=counts.get)
 
 
-def parse_number(text: str, delimiter: str) -> float | None:
-    """The number written in ``text``, or None if it is not a number.
+#: Decimal mark of each declarable number format; the other mark separates thousands.
+DECIMALS = {"point": ".", "comma": ","}
+_NUMERIC = re.compile(r"[+-]?[\d.,]*\d[\d.,]*([eE][+-]?\d+)?")
+_DECLARE = (
+    "declare it with the 'decimal' column of the test sheet (point or comma), "
+    "or read_test_file(..., decimal='point' or 'comma')"
+)
 
-    ``"1,234.5"`` (thousands separators) is 1234.5; ``"0,25"`` is 0.25 when the delimiter
-    is not a comma (decimal-comma locales export with ``;`` or tab).
-    """
+
+@dataclass(frozen=True)
+class NumberFormat:
+    """How one file writes its numbers: the decimal mark, and the other mark as thousands
+    separator (``"1,234.5"`` with a point; ``"1.234,5"`` with a comma)."""
+
+    decimal: str
+
+    def parse(self, text: str) -> float | None:
+        """The number written in ``text`` in this format, or None if it is not one."""
+        mark = DECIMALS[self.decimal]
+        group = "," if mark == "." else "."
+        if group not in text and mark == ".":
+            try:
+                return float(text)
+            except ValueError:
+                return None
+        pattern = rf"[+-]?(\d{{1,3}}(\{group}\d{{3}})+|\d*)(\{mark}\d*)?([eE][+-]?\d+)?"
+        if not (re.fullmatch(pattern, text) and any(c.isdigit() for c in text)):
+            return None
+        return float(text.replace(group, "").replace(mark, "."))
+
+
+def looks_numeric(text: str) -> bool:
+    """True if ``text`` is a number in some format (digits, marks, exponent; nan, inf)."""
+    if _NUMERIC.fullmatch(text):
+        return True
     try:
-        return float(text)
+        float(text)
     except ValueError:
-        pass
-    if delimiter != "," and _DECIMAL_COMMA.fullmatch(text):
-        return float(text.replace(",", "."))
-    if _THOUSANDS.fullmatch(text):
-        return float(text.replace(",", ""))
-    return None
+        return False
+    return True
+
+
+def _vote(text: str) -> str | None:
+    """The decimal mark that ``text`` proves ("point", "comma"), "ambiguous" or None.
+
+    ``"0,5"``, ``"12,25"``, ``"1234,5"`` and ``"1.234,5"`` prove a decimal comma;
+    ``"1,234,567"`` proves a thousands comma. A single mark followed by exactly three
+    digits after a group of one to three digits (``"1,500"``) could be either.
+    """
+    commas, points = text.count(","), text.count(".")
+    if commas and points:
+        return "comma" if text.rfind(",") > text.rfind(".") else "point"
+    if not (commas or points):
+        return None
+    mark, count = (",", commas) if commas else (".", points)
+    this, other = ("comma", "point") if mark == "," else ("point", "comma")
+    if count > 1:
+        return other
+    whole, _, fraction = text.lstrip("+-").partition(mark)
+    if re.fullmatch(r"\d{3}", fraction) and re.fullmatch(r"[1-9]\d{0,2}", whole):
+        return "ambiguous"
+    return this
+
+
+def number_format(
+    rows: Rows,
+    data: list[tuple[int, list[str]]],
+    columns: dict[int, str],
+    declared: str | None = None,
+) -> NumberFormat:
+    """The number format of a file, from every value of its data ``columns`` (index -> name).
+
+    ``declared`` ("point" or "comma") is taken as it is. Otherwise the values decide: a
+    value that proves one decimal mark fixes it for the whole file (a file is written by
+    one locale); values that prove both, or only values that could be either, are refused.
+
+    Raises
+    ------
+    pipeline.InputError
+        Mixed or ambiguous number formats; the message names the lines and values, and
+        how to declare the format.
+    """
+    if declared is not None:
+        return NumberFormat(declared)
+    proof: dict[str, tuple[int, str, str]] = {}
+    for line, fields in data:
+        for i, column in columns.items():
+            text = fields[i] if i < len(fields) else ""
+            vote = _vote(text) if ("," in text or "." in text) else None
+            if vote is not None and vote not in proof:
+                proof[vote] = (line, text, column)
+        if "point" in proof and "comma" in proof:
+            (lp, tp, _), (lc, tc, _) = proof["point"], proof["comma"]
+            raise InputError(
+                f"mixed number formats: {tp!r} (line {lp}) has a decimal point, {tc!r} "
+                f"(line {lc}) a decimal comma; {_DECLARE}",
+                rows.path,
+            )
+    for decimal in ("point", "comma"):
+        if decimal in proof:
+            return NumberFormat(decimal)
+    if "ambiguous" in proof:
+        line, text, column = proof["ambiguous"]
+        raise InputError(
+            f"ambiguous number format: {text!r} (line {line}, column {column!r}) may have "
+            f"a decimal mark or a thousands separator, and no value tells which; {_DECLARE}",
+            rows.path,
+        )
+    return NumberFormat("point")
 
 
 def data_column(
-    rows: Rows, data: list[tuple[int, list[str]]], index: int, column: str
+    rows: Rows,
+    data: list[tuple[int, list[str]]],
+    index: int,
+    column: str,
+    number: NumberFormat,
 ) -> np.ndarray:
     """Column ``index`` of the data rows as float64; every value must be a finite number.
 
@@ -128,11 +226,12 @@ def data_column(
         text = fields[index] if index < len(fields) else ""
         if not text:
             raise InputError(f"line {line}: no value in column {column!r}", rows.path)
-        value = parse_number(text, rows.delimiter)
+        value = number.parse(text)
         if value is None:
-            raise InputError(
-                f"line {line}: non-numeric value {text!r} in column {column!r}", rows.path
-            )
+            problem = f"line {line}: non-numeric value {text!r} in column {column!r}"
+            if looks_numeric(text):
+                problem += f" (not a number with a decimal {number.decimal}, as in this file)"
+            raise InputError(problem, rows.path)
         if not np.isfinite(value):
             raise InputError(
                 f"line {line}: {text!r} in column {column!r} (expected a finite number)",

@@ -19,9 +19,15 @@ from typing import TextIO
 import numpy as np
 
 from pipeline._errors import InputError
-from pipeline.io._delimited import Rows, check_increasing, data_column, parse_number
+from pipeline.io._delimited import (
+    Rows,
+    check_increasing,
+    data_column,
+    looks_numeric,
+    number_format,
+)
 from pipeline.io._provenance import atomic_path
-from pipeline.io._units import spelled, unit_factor
+from pipeline.io._units import unit_factor
 
 QUANTITIES = ("time", "displacement", "force")
 
@@ -41,6 +47,12 @@ ALIASES = {
 _NAME_UNIT = re.compile(r"(?P<base>.*?)\s*[(\[]\s*(?P<unit>[^)\]]*?)\s*[)\]]\s*")
 
 Metadata = dict[str, str | list[list[str]]]
+
+KNOWN_FORMATS = (
+    'MTS TestSuite CSV ("Time","Crosshead","Force" and a units row "sec","mm","kN"), '
+    'Instron Bluehill CSV ("Time (s)","Extension (mm)","Load (N)") and tidy CSV '
+    "(time_s, displacement_mm, force_N)"
+)
 
 
 @dataclass(frozen=True)
@@ -66,78 +78,143 @@ def split_name(name: str) -> tuple[str, str | None]:
     return " ".join(base.lower().split()), unit
 
 
-def _locate(fields: Sequence[str]) -> dict[str, int]:
-    bases = [split_name(field)[0] for field in fields]
+def _locate(fields: Sequence[str], columns: Mapping[str, str] | None = None) -> dict[str, int]:
+    """Index of each quantity's column: the sheet's name for it, else the first alias."""
+    bases = [split_name(field)[0].casefold() for field in fields]
+    names = [" ".join(field.split()).casefold() for field in fields]
     found = {}
     for quantity, aliases in ALIASES.items():
-        for alias in aliases:
-            if alias in bases:
-                found[quantity] = bases.index(alias)
+        declared = (columns or {}).get(quantity)
+        wanted = [" ".join(declared.split()).casefold()] if declared else aliases
+        for alias in wanted:
+            hits = [i for i in range(len(fields)) if alias in (names[i], bases[i])]
+            if hits:
+                found[quantity] = hits[0]
                 break
     return found
 
 
-def find_header(rows: Rows) -> int | None:
+def find_header(rows: Rows, columns: Mapping[str, str] | None = None) -> int | None:
     """Index in ``rows.rows`` of the column-name row: the first naming two quantities."""
     for k, (_, fields) in enumerate(rows.rows):
-        if len(_locate(fields)) >= 2:
+        if len(_locate(fields, columns)) >= 2:
             return k
     return None
 
 
-def read_machine(rows: Rows) -> Table:
-    """Read the metadata, column names, units and data of an MTS or Bluehill export."""
-    k = find_header(rows)
-    if k is None:
+def unrecognised(rows: Rows) -> InputError:
+    """The error for a file in no known format, showing the header line looked at.
+
+    That line is the one above the first row of numbers (the first line if there is none).
+    """
+    line, fields = rows.rows[0]
+    for (above, names), (_, cells) in zip(rows.rows, rows.rows[1:], strict=False):
+        filled = [cell for cell in cells if cell]
+        if len(filled) >= 2 and all(looks_numeric(cell) for cell in filled):
+            line, fields = above, names
+            break
+    shown = rows.delimiter.join(fields)
+    shown = shown if len(shown) <= 120 else shown[:117] + "..."
+    return InputError(
+        f"unrecognised format: header line {line} {shown!r} names no time, displacement and "
+        f"force columns; known formats: {KNOWN_FORMATS}; for other column names set "
+        "time_column, displacement_column and force_column in the test sheet",
+        rows.path,
+    )
+
+
+def check_supported(rows: Rows) -> None:
+    """Refuse exports that compax recognises but does not read (MTS 793)."""
+    first = rows.delimiter.join(rows.rows[0][1]).lstrip()
+    if first.startswith("MTS793"):
         raise InputError(
-            "unrecognised format: no row of column names with time, displacement and force "
-            'columns (expected e.g. "Time","Crosshead","Force" or time_s,displacement_mm,'
-            "force_N)",
+            f"line {rows.rows[0][0]}: an MTS 793 export (signature {first[:12]!r}...), which "
+            "compax does not read (its data come in several blocks); export the test as an "
+            "MTS TestSuite CSV, or convert it to a tidy CSV (time_s, displacement_mm, force_N)",
             rows.path,
         )
+
+
+def read_machine(
+    rows: Rows,
+    decimal: str | None = None,
+    columns: Mapping[str, str] | None = None,
+    units: Mapping[str, str] | None = None,
+) -> Table:
+    """Read the metadata, column names, units and data of an MTS or Bluehill export.
+
+    ``decimal`` declares the number format ("point" or "comma"; None: found from the
+    values). ``columns`` and ``units`` map a quantity to the column name and unit that the
+    test sheet declares for it; a declared unit is used when the file has none and must
+    agree with the file's otherwise.
+    """
+    k = find_header(rows, columns)
+    if k is None:
+        raise unrecognised(rows)
     line, names = rows.rows[k]
-    index = _locate(names)
+    index = _locate(names, columns)
     for quantity in QUANTITIES:
         if quantity not in index:
-            raise InputError(
-                f"line {line}: no {quantity} column among {[n for n in names if n]}; "
-                f"expected one of {[a.title() for a in ALIASES[quantity]]}",
-                rows.path,
-            )
+            found = [n for n in names if n]
+            if columns and columns.get(quantity):
+                problem = (
+                    f"no column {columns[quantity]!r} ({quantity}_column of the test sheet) "
+                    f"among {found}"
+                )
+            else:
+                problem = (
+                    f"no {quantity} column among {found}; expected one of "
+                    f"{[a.title() for a in ALIASES[quantity]]} (or set {quantity}_column in "
+                    "the test sheet)"
+                )
+            raise InputError(f"line {line}: {problem}", rows.path)
     after = rows.rows[k + 1 :]
     unit_cells = None
-    if after and all(
-        parse_number(_cell(after[0][1], i), rows.delimiter) is None for i in index.values()
-    ):
+    if after and not any(looks_numeric(_cell(after[0][1], i)) for i in index.values()):
         unit_cells = after[0][1]
         after = after[1:]
     if not after:
         raise InputError(f"no data rows after the column names on line {line}", rows.path)
 
-    values, units, columns, parenthesised = {}, {}, {}, False
+    number = number_format(rows, after, {i: names[i] for i in index.values()}, decimal)
+    values, found_units, found_columns, parenthesised = {}, {}, {}, False
     for quantity, i in index.items():
         column = names[i]
         named = split_name(column)[1]
         cell = _cell(unit_cells, i)
         unit = cell.strip("()[] ") or named
-        if unit is None:
-            raise InputError(
-                f"line {line}: no unit for column {column!r} (expected a units row such as "
-                '"sec","mm","N" or the unit in the name such as "Time (s)")',
-                rows.path,
-            )
+        declared = (units or {}).get(quantity)
         if named is not None and cell and unit != named:
             raise InputError(
                 f"column {column!r} names unit {named!r} but the units row says {cell!r}",
                 rows.path,
             )
+        if unit is None and declared is None:
+            raise InputError(
+                f"line {line}: no unit for column {column!r} (expected a units row such as "
+                '"sec","mm","N", the unit in the name such as "Time (s)", or '
+                f"{quantity}_unit in the test sheet)",
+                rows.path,
+            )
+        if (
+            unit is not None
+            and declared is not None
+            and unit_factor(quantity, unit, column, rows.path)
+            != unit_factor(quantity, declared, f"{quantity}_unit", rows.path)
+        ):
+            raise InputError(
+                f"column {column!r} is in {unit!r} but the test sheet declares "
+                f"{quantity}_unit {declared!r}",
+                rows.path,
+            )
+        unit = unit or declared
         parenthesised |= named is not None or cell.startswith(("(", "["))
         factor = unit_factor(quantity, unit, column, rows.path)
-        values[quantity] = factor * data_column(rows, after, i, column)
-        units[quantity], columns[quantity] = unit, column
-    check_increasing(values["time"], [n for n, _ in after], columns["time"], rows.path)
+        values[quantity] = factor * data_column(rows, after, i, column, number)
+        found_units[quantity], found_columns[quantity] = unit, column
+    check_increasing(values["time"], [n for n, _ in after], found_columns["time"], rows.path)
     style = "bluehill" if parenthesised else "mts"
-    return Table(values, units, columns, parse_metadata(rows.rows[:k]), style)
+    return Table(values, found_units, found_columns, parse_metadata(rows.rows[:k]), style)
 
 
 def _cell(fields: Sequence[str] | None, i: int) -> str:
@@ -196,7 +273,6 @@ def write_machine(
     if len({c.shape for c in columns}) != 1:
         raise ValueError("time, displacement and force must have one length")
 
-    units = [spelled(unit) for unit in units]
     # Pairs first: a row after a titled table would be read as a row of that table.
     metadata = dict(metadata or {})
     pairs = {key: value for key, value in metadata.items() if isinstance(value, str)}

@@ -16,7 +16,7 @@ from typing import TextIO
 import numpy as np
 
 from pipeline._errors import InputError
-from pipeline.io._delimited import Rows, check_increasing, data_column
+from pipeline.io._delimited import Rows, check_increasing, data_column, number_format
 from pipeline.io._machine import QUANTITIES, Table, checked_array, emit
 from pipeline.io._units import unit_factor
 
@@ -39,8 +39,8 @@ def looks_tidy(rows: Rows) -> bool:
     return len(tidy_columns(rows.rows[0][1])) >= 2
 
 
-def read_tidy(rows: Rows) -> Table:
-    """Read a tidy test file (see the module docstring)."""
+def read_tidy(rows: Rows, decimal: str | None = None) -> Table:
+    """Read a tidy test file (see the module docstring); ``decimal`` as in `read_machine`."""
     line, names = rows.rows[0]
     index = tidy_columns(names)
     for quantity, name in zip(QUANTITIES, NAMES, strict=True):
@@ -53,12 +53,13 @@ def read_tidy(rows: Rows) -> Table:
     data = rows.rows[1:]
     if not data:
         raise InputError(f"no data rows after the column names on line {line}", rows.path)
+    number = number_format(rows, data, {i: names[i] for i in index.values()}, decimal)
     values, units, columns = {}, {}, {}
     for quantity, i in index.items():
         column = names[i]
         unit = _COLUMN.fullmatch(column)["unit"]
         factor = unit_factor(quantity, unit, column, rows.path)
-        values[quantity] = factor * data_column(rows, data, i, column)
+        values[quantity] = factor * data_column(rows, data, i, column, number)
         units[quantity], columns[quantity] = unit, column
     check_increasing(values["time"], [n for n, _ in data], columns["time"], rows.path)
     metadata = {}

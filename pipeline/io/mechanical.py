@@ -18,8 +18,16 @@ import pandas as pd
 from numpy.typing import ArrayLike
 
 from pipeline._errors import InputError
-from pipeline.io._delimited import read_rows
-from pipeline.io._machine import Table, find_header, read_machine, write_machine
+from pipeline.io._delimited import DECIMALS, read_rows
+from pipeline.io._machine import (
+    QUANTITIES,
+    Table,
+    check_supported,
+    find_header,
+    read_machine,
+    unrecognised,
+    write_machine,
+)
 from pipeline.io._tidy import looks_tidy, read_tidy, write_tidy
 
 FORMATS = ("mts", "bluehill", "tidy")
@@ -62,7 +70,14 @@ class RawTest:
     columns: dict = field(default_factory=dict)
 
 
-def read_test_file(path: str | Path, format: str = "auto", sign: str | None = None) -> RawTest:
+def read_test_file(
+    path: str | Path,
+    format: str = "auto",
+    sign: str | None = None,
+    decimal: str | None = None,
+    columns: Mapping[str, str] | None = None,
+    units: Mapping[str, str] | None = None,
+) -> RawTest:
     """Read an MTS TestSuite, Instron Bluehill or tidy CSV test file.
 
     Parameters
@@ -77,6 +92,16 @@ def read_test_file(path: str | Path, format: str = "auto", sign: str | None = No
         Sign convention of the file. None takes the format's own: tension positive for
         MTS and Bluehill exports (compression gives negative displacement and force),
         compression positive for tidy files. Tension-positive values are negated.
+    decimal : {None, "point", "comma"}
+        Decimal mark of the numbers (the other mark separates thousands). None finds it
+        from all the values of the file and refuses a file whose values do not tell.
+    columns : mapping of {"time", "displacement", "force"} to str, optional
+        Column name of a quantity in an MTS or Bluehill-style export, for names that are
+        not among the built-in ones (``{"force": "Kraft"}``); matched without regard to
+        case, with or without the unit in the name.
+    units : mapping of {"time", "displacement", "force"} to str, optional
+        Unit of a quantity whose column carries none (a declared unit that disagrees with
+        the file's is an error).
 
     Returns
     -------
@@ -87,26 +112,35 @@ def read_test_file(path: str | Path, format: str = "auto", sign: str | None = No
     Raises
     ------
     pipeline.InputError
-        Empty file, unrecognised format, missing column, no data rows, missing,
-        non-numeric, NaN or infinite value, time that repeats or decreases, or an unknown
-        unit; the message names the file, the line and the column.
+        Empty file, unrecognised or unsupported (MTS 793) format, missing column, no data
+        rows, missing, non-numeric, NaN or infinite value, mixed or ambiguous number
+        format, time that repeats or decreases, or an unknown unit; the message names the
+        file, the line and the column.
     """
     if format not in ("auto", *FORMATS):
         raise InputError(f"format must be 'auto' or one of {FORMATS}, got {format!r}", path)
     if sign is not None and sign not in SIGNS:
         raise InputError(f"sign must be None or one of {SIGNS}, got {sign!r}", path)
+    if decimal is not None and decimal not in DECIMALS:
+        raise InputError(
+            f"decimal must be None or one of {sorted(DECIMALS)}, got {decimal!r}", path
+        )
+    for name, mapping in (("columns", columns), ("units", units)):
+        unknown = sorted(set(mapping or {}) - set(QUANTITIES))
+        if unknown:
+            raise InputError(f"{name}: unknown quantities {unknown}; expected {QUANTITIES}", path)
     rows = read_rows(path)
+    check_supported(rows)
     if format == "auto":
-        if looks_tidy(rows):
+        if not columns and looks_tidy(rows):
             format = "tidy"
-        elif find_header(rows) is None:
-            raise InputError(
-                "unrecognised format: neither an MTS TestSuite or Instron Bluehill export "
-                '(a row of column names such as "Time","Crosshead","Force") nor a tidy CSV '
-                "(columns time_s, displacement_mm, force_N)",
-                path,
-            )
-    table: Table = read_tidy(rows) if format == "tidy" else read_machine(rows)
+        elif find_header(rows, columns) is None:
+            raise unrecognised(rows)
+    table: Table = (
+        read_tidy(rows, decimal)
+        if format == "tidy"
+        else read_machine(rows, decimal, columns, units)
+    )
     if format == "auto":
         format = table.style
     flip = (sign or _DEFAULT_SIGN[format]) == "tension_positive"

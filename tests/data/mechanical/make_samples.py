@@ -141,7 +141,12 @@ def _transform(text: str, transforms: tuple[str, ...], delimiter: str) -> str:
         # Only data lines: their cells are all numbers once the quotes are gone.
         def is_data(line: str) -> bool:
             return all(
-                cell.strip('"').lstrip("-").replace(".", "").replace("e", "").isdigit()
+                cell.strip('"')
+                .replace("e-", "e")
+                .lstrip("-")
+                .replace(".", "")
+                .replace("e", "")
+                .isdigit()
                 for cell in line.split(delimiter)
             )
 
