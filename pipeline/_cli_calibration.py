@@ -19,6 +19,7 @@ import pandas as pd
 from pipeline._errors import InputError
 from pipeline.config import WorkflowConfig, load_config
 from pipeline.io import atomic_directory, provenance, write_csv_atomic, write_json_atomic
+from pipeline.io._files import read_netcdf, read_text, reading
 
 #: Defaults of the ``calibration:`` config block (the library defaults are more thorough).
 DEFAULTS: dict[str, Any] = {
@@ -120,17 +121,15 @@ def formulation_tests(cfg: WorkflowConfig, formulation: str, kinds: list[str]) -
 
 def read_curve(results: Path, test_id: str) -> tuple[np.ndarray, np.ndarray, Path]:
     """Measured nominal strain and stress of a reduced test (``curve.nc``)."""
-    import xarray as xr
-
     path = results / "tests" / test_id / "curve.nc"
     if not path.is_file():
         raise InputError("reduced test curve not found (run the test stage first)", path)
-    with xr.open_dataset(path) as data:
-        for name in ("strain_1", "stress_MPa"):
-            if name not in data:
-                raise InputError(f"variable '{name}' missing; expected a reduced curve", path)
-        strain = np.asarray(data["strain_1"].values, dtype=float)
-        stress = np.asarray(data["stress_MPa"].values, dtype=float)
+    data = read_netcdf(path, f"the reduced curve of test '{test_id}'")
+    for name in ("strain_1", "stress_MPa"):
+        if name not in data:
+            raise InputError(f"variable '{name}' missing; expected a reduced curve", path)
+    strain = np.asarray(data["strain_1"].values, dtype=float)
+    stress = np.asarray(data["stress_MPa"].values, dtype=float)
     if strain.size < 2 or not (np.all(np.isfinite(strain)) and np.all(np.isfinite(stress))):
         raise InputError("strain_1/stress_MPa: expected finite values, at least 2", path)
     return strain, stress, path
@@ -248,12 +247,8 @@ def _load_result(path: str | Path):
     from mechanics.calibration import CalibrationResult
 
     path = Path(path)
-    try:
-        return CalibrationResult.from_json(path.read_text(encoding="utf-8")), path
-    except FileNotFoundError:
-        raise InputError("calibration result not found", path) from None
-    except (ValueError, KeyError) as error:
-        raise InputError(f"not a calibration result ({error})", path) from None
+    with reading(path, "a calibration result"):
+        return CalibrationResult.from_json(read_text(path)), path
 
 
 def _validate(args: argparse.Namespace) -> int:

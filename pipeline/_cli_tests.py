@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from pipeline.config import load_config
 
@@ -53,6 +54,8 @@ def _reduce_test(args: argparse.Namespace) -> int:
     from pipeline.reduction import reduce_test
 
     summary = reduce_test(load_config(args.config), args.test, args.out_dir)
+    for notice in summary.get("notices", []):
+        print(f"compax reduce-test: notice: {notice}", file=sys.stderr)
     print(f"{args.test}: {summary['kind']}, {summary['n_samples']} samples -> {args.out_dir}")
     return 0
 

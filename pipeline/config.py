@@ -8,6 +8,7 @@ rule it broke.
 
 from __future__ import annotations
 
+import io
 import json
 import math
 from collections.abc import Mapping
@@ -20,6 +21,7 @@ import pandas as pd
 import yaml
 
 from pipeline._errors import InputError
+from pipeline.io._files import cause, read_text
 
 SCHEMA_DIR = Path(__file__).resolve().parent.parent / "config" / "schema"
 
@@ -42,14 +44,17 @@ def schema_error_message(error: jsonschema.ValidationError) -> str:
 
 
 def read_yaml(path: str | Path) -> dict:
-    """Read a YAML mapping, with a clear error for a missing or malformed file."""
+    """Read a YAML mapping, with a one-line error for a missing or malformed file."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError("file not found", path) from None
+        data = yaml.safe_load(read_text(path))
+    except (OSError, UnicodeError) as error:
+        raise InputError(f"cannot read the file ({cause(error)})", path) from None
     except yaml.YAMLError as error:
-        raise InputError(f"not valid YAML ({error})", path) from None
+        where = getattr(error, "problem_mark", None)
+        problem = getattr(error, "problem", None) or cause(error)
+        at = f" at line {where.line + 1}, column {where.column + 1}" if where else ""
+        raise InputError(f"not valid YAML: {problem}{at}", path) from None
     if not isinstance(data, dict):
         raise InputError("expected a YAML mapping at the top level", path)
     return data
@@ -66,12 +71,7 @@ def read_sheet(path: str | Path, sheet: str, schema_dir: Path | None = None) -> 
     """
     path = Path(path)
     schema_file, id_column = SHEETS[sheet]
-    try:
-        frame = pd.read_csv(path, sep="\t", dtype={id_column: str}, comment=None)
-    except FileNotFoundError:
-        raise InputError("file not found", path) from None
-    except pd.errors.EmptyDataError:
-        raise InputError("the sheet is empty (expected a header row)", path) from None
+    frame = read_tsv(path, id_column)
     frame.columns = [str(c).strip() for c in frame.columns]
     validator = jsonschema.Draft202012Validator(_schema(schema_file, schema_dir))
     for number, record in enumerate(frame.to_dict("records"), start=2):
@@ -82,6 +82,23 @@ def read_sheet(path: str | Path, sheet: str, schema_dir: Path | None = None) -> 
             raise InputError(f"row '{row}' (line {number}): {schema_error_message(error)}", path)
     check_unique_ids(frame, id_column, path)
     return frame.set_index(id_column, drop=False)
+
+
+def read_tsv(path: str | Path, id_column: str) -> pd.DataFrame:
+    """A tab-separated sheet in UTF-8 or UTF-16 (Excel's "Unicode text"), unvalidated.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read or decoded, is empty or is not tab-separated text.
+    """
+    try:
+        text = read_text(path)
+        return pd.read_csv(io.StringIO(text), sep="\t", dtype={id_column: str})
+    except pd.errors.EmptyDataError:
+        raise InputError("the sheet is empty (expected a header row)", path) from None
+    except (OSError, UnicodeError, pd.errors.ParserError) as error:
+        raise InputError(f"cannot read the sheet ({cause(error)})", path) from None
 
 
 def check_unique_ids(frame: pd.DataFrame, id_column: str, path: str | Path) -> None:

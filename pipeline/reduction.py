@@ -11,8 +11,10 @@ virgin-vs-aged comparison of Ch. 4.4.2.
 
 from __future__ import annotations
 
-import json
+import dataclasses
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +26,8 @@ from pipeline import cyclic
 from pipeline._errors import InputError
 from pipeline.config import WorkflowConfig
 from pipeline.io import provenance, write_csv_atomic, write_json_atomic, write_netcdf_atomic
-from pipeline.io.mechanical import read_test_file, to_nominal
+from pipeline.io._files import read_csv, read_json
+from pipeline.io.mechanical import RawTest, read_test_file, to_nominal
 
 DEFAULTS = {
     "stabilization_tolerance": 0.01,
@@ -56,17 +59,114 @@ def test_record(cfg: WorkflowConfig, test_id: str) -> dict:
     return row
 
 
+#: Fewest samples a test may have: the first loading path alone needs ten (monotonic).
+MIN_SAMPLES = 10
+
+#: Share of the force samples (of magnitude above 1 % of the largest) that are tensile
+#: beyond which a compression test is taken to be read with the wrong sign.
+_TENSILE_SHARE = 0.5
+
+
+def reader_options(record: dict) -> dict:
+    """`read_test_file` options of a test sheet row: format, sign, decimal, columns, units."""
+    quantities = ("time", "displacement", "force")
+    return {
+        "format": record.get("format") or "auto",
+        "sign": record.get("sign"),
+        "decimal": record.get("decimal"),
+        "columns": {q: record[f"{q}_column"] for q in quantities if record.get(f"{q}_column")},
+        "units": {q: record[f"{q}_unit"] for q in quantities if record.get(f"{q}_unit")},
+    }
+
+
+def compression_sign(raw: RawTest, sign: str | None, test_id: str) -> tuple[RawTest, str | None]:
+    """Check that a compression test reads as compression; correct a one-signed record.
+
+    Every kind of test in the sheet is a compression test. When the sheet gives no
+    ``sign`` and the whole record is tensile (machine methods that write compression
+    positive), it is negated and a one-line notice says so; a record that is mostly
+    tensile otherwise, or with a declared ``sign``, is refused.
+
+    Returns
+    -------
+    (RawTest, str or None)
+        The test in compax convention and the notice, if it was corrected.
+    """
+    force = raw.force_N
+    scale = float(np.max(np.abs(force)))
+    significant = force[np.abs(force) > 0.01 * scale] if scale > 0 else force[:0]
+    tensile = np.count_nonzero(significant < 0)
+    if not significant.size or tensile <= _TENSILE_SHARE * significant.size:
+        return raw, None
+    if sign is None and tensile == significant.size:
+        notice = (
+            f"{raw.path}: test '{test_id}': the load is all tensile in the {raw.format} "
+            "sign convention; read as compression (set sign: compression_positive in the "
+            "test sheet to say so)"
+        )
+        flipped = dataclasses.replace(raw, displacement_mm=-raw.displacement_mm, force_N=-force)
+        return flipped, notice
+    said = f"with sign = {sign}" if sign else f"in the {raw.format} sign convention"
+    raise InputError(
+        f"test '{test_id}': the load is tensile ({tensile / significant.size:.0%} of the "
+        f"samples {said}); expected compression (or set sign in the test sheet: "
+        "tension_positive or compression_positive)",
+        raw.path,
+    )
+
+
+@contextmanager
+def _about(path: Path, test_id: str) -> Iterator[None]:
+    """Name the raw file and the test in an InputError of the reductions (which know
+    neither)."""
+    try:
+        yield
+    except InputError as error:
+        if error.path is not None:
+            raise
+        raise InputError(f"test '{test_id}': {error.problem}", path) from None
+
+
 def reduce_test(cfg: WorkflowConfig, test_id: str, out_dir: str | Path) -> dict:
     """Reduce one test of the sheet and write its outputs to ``out_dir``.
 
-    Returns the summary (also written as ``summary.json``). Raises :class:`InputError`
-    naming the raw file for unreadable input or a test with fewer cycles than declared.
+    Returns the summary (also written as ``summary.json``; ``notices`` lists corrections
+    made on reading, such as a sign). Raises :class:`InputError` naming the raw file and
+    the test for unreadable input, a tensile load, too few samples or fewer cycles than
+    declared.
     """
     out_dir = Path(out_dir)
     record = test_record(cfg, test_id)
     settings = reduction_settings(cfg)
     path = Path(record["path"])
-    raw = read_test_file(path, format=record.get("format") or "auto", sign=record.get("sign"))
+    raw = read_test_file(path, **reader_options(record))
+    raw, notice = compression_sign(raw, record.get("sign"), test_id)
+    if raw.time_s.size < MIN_SAMPLES:
+        raise InputError(
+            f"test '{test_id}': {raw.time_s.size} samples; the reduction of a test needs at "
+            f"least {MIN_SAMPLES}",
+            path,
+        )
+    with _about(path, test_id):
+        summary, cycles, curve, toe = _reduce(raw, record, settings, test_id)
+    if notice:
+        summary["notices"] = [notice]
+
+    record_prov = provenance(
+        [path], {"test": record, "tests_reduction": settings, "config": str(cfg.path)}
+    )
+    dataset = _curve_dataset(curve, toe, test_id)
+    write_netcdf_atomic(out_dir / "curve.nc", dataset, record_prov)
+    if cycles is not None:
+        write_csv_atomic(out_dir / "cycles.csv", cycles, record_prov)
+    write_json_atomic(out_dir / "summary.json", {**summary, "provenance": record_prov})
+    return summary
+
+
+def _reduce(
+    raw: RawTest, record: dict, settings: dict, test_id: str
+) -> tuple[dict, pd.DataFrame | None, pd.DataFrame, float]:
+    """Summary, per-cycle table (cyclic tests), nominal curve and toe offset of a test."""
     curve = to_nominal(raw, record["height_mm"], record["diameter_mm"])
     strain = curve["strain_1"].to_numpy()
     stress = curve["stress_MPa"].to_numpy()
@@ -87,19 +187,13 @@ def reduce_test(cfg: WorkflowConfig, test_id: str, out_dir: str | Path) -> dict:
     }
     cycles = None
     if record["kind"] == "cyclic":
-        try:
-            cycles = cyclic.reduce_cycles(
-                strain, stress, record["strain_max"], record["strain_min"]
-            )
-        except InputError as error:
-            raise InputError(error.problem, path) from None
+        cycles = cyclic.reduce_cycles(strain, stress, record["strain_max"], record["strain_min"])
         declared = int(record["n_cycles"])
         if len(cycles) < declared:
             raise InputError(
                 f"found {len(cycles)} complete cycles between strains "
                 f"{record['strain_min']:g} and {record['strain_max']:g}, "
-                f"but the test sheet declares n_cycles = {declared}",
-                path,
+                f"but the test sheet declares n_cycles = {declared}"
             )
         summary.update(_cyclic_summary(cycles, settings["stabilization_tolerance"]))
     elif record["kind"] == "monotonic":
@@ -110,16 +204,7 @@ def reduce_test(cfg: WorkflowConfig, test_id: str, out_dir: str | Path) -> dict:
         residual = cyclic.residual_strain(strain, stress)
         summary["residual_strain_1"] = _finite(residual)
         summary["residual_strain_compensated_1"] = _finite(residual - toe)
-
-    record_prov = provenance(
-        [path], {"test": record, "tests_reduction": settings, "config": str(cfg.path)}
-    )
-    dataset = _curve_dataset(curve, toe, test_id)
-    write_netcdf_atomic(out_dir / "curve.nc", dataset, record_prov)
-    if cycles is not None:
-        write_csv_atomic(out_dir / "cycles.csv", cycles, record_prov)
-    write_json_atomic(out_dir / "summary.json", {**summary, "provenance": record_prov})
-    return summary
+    return summary, cycles, curve, toe
 
 
 def _finite(value: float | None) -> float | None:
@@ -182,8 +267,9 @@ def summarize_tests(cfg: WorkflowConfig, results_dir: str | Path) -> dict[str, p
     for test_id in cfg.tests.index:
         path = results_dir / test_id / "summary.json"
         inputs.append(path)
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = read_json(path, "a test summary (run reduce-test first)")
         data.pop("provenance", None)
+        data.pop("notices", None)
         summaries.append(data)
     table = pd.DataFrame(summaries)
     levels = _strain_levels(cfg, table, settings)
@@ -259,7 +345,7 @@ def _ageing(cfg: WorkflowConfig, results_dir: Path) -> pd.DataFrame:
         if not {"virgin", "aged"} <= states.keys():
             continue
         virgin, aged = (
-            pd.read_csv(results_dir / states[s] / "cycles.csv", comment="#")
+            read_csv(results_dir / states[s] / "cycles.csv", "a per-cycle table")
             for s in ("virgin", "aged")
         )
         comparison = cyclic.compare_states(virgin, aged)

@@ -15,8 +15,7 @@ from typing import Any
 
 import pandas as pd
 
-from pipeline._errors import InputError
-from pipeline.config import SHEETS, check_unique_ids, read_sheet
+from pipeline.config import SHEETS, check_unique_ids, read_sheet, read_tsv
 
 
 def compax(args: Sequence[Any], log: str | Path) -> None:
@@ -48,10 +47,7 @@ def read_validated_sheet(
     error names the file, the row id and the field.
     """
     id_column = SHEETS[sheet][1]
-    try:
-        frame = pd.read_csv(path, sep="\t", dtype={id_column: str})
-    except FileNotFoundError:
-        raise InputError("file not found", path) from None
+    frame = read_tsv(path, id_column)
     try:
         validate(frame, schema)
     except Exception:  # snakemake's WorkflowError; explain it, or re-raise as it is

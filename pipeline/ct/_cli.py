@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline._errors import InputError
+from pipeline.io._files import read_json, reading
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -188,10 +189,7 @@ def _targets(args, v_voi_mm3: float, h_voi_mm: float) -> tuple[dict, dict]:
     """Target volume fractions and the record of how they were obtained."""
     if args.targets_json:
         path = Path(args.targets_json)
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as error:
-            raise InputError(f"cannot read targets: {error}", path) from None
+        data = read_json(path, "target fractions")
         fractions = data.get("fractions", data) if isinstance(data, dict) else None
         if not isinstance(fractions, dict):
             raise InputError("expected a mapping 'fractions': phase -> volume fraction", path)
@@ -221,14 +219,10 @@ def _targets(args, v_voi_mm3: float, h_voi_mm: float) -> tuple[dict, dict]:
 
 def _reference_cupping(path) -> float:
     """Cupping coefficient recorded in a ct-segment summary."""
-    import json
 
-    try:
-        return float(json.loads(Path(path).read_text())["survey"]["cupping_coefficient"])
-    except (OSError, ValueError, KeyError, TypeError) as error:
-        raise InputError(
-            f"expected a ct-segment summary with survey.cupping_coefficient ({error})", path
-        ) from None
+    summary = read_json(path, "a ct-segment summary")
+    with reading(path, "a ct-segment summary with survey.cupping_coefficient"):
+        return float(summary["survey"]["cupping_coefficient"])
 
 
 def _dask_client(address: str | None):
@@ -381,13 +375,11 @@ def ct_tessellate(args: argparse.Namespace) -> int:
     inputs = [Path(args.labels)]
     if args.summary:
         path = Path(args.summary)
-        try:
-            summary = json.loads(path.read_text(encoding="utf-8"))
+        summary = read_json(path, "a ct-segment summary")
+        with reading(path, "a ct-segment summary with survey.axis and voxel_size_um"):
             fitted = summary["survey"]["axis"]
             axis = SpecimenAxis(tuple(fitted["center_yx"]), tuple(fitted["slope_yx"]))
             voxel = voxel or summary["voxel_size_um"]
-        except (OSError, json.JSONDecodeError, KeyError, TypeError) as error:
-            raise InputError(f"expected a ct-segment summary ({error})", path) from None
         inputs.append(path)
     labels = open_stack(args.labels, voxel_size_um=voxel)
     geometry = {

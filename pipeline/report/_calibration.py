@@ -5,7 +5,6 @@ side."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import matplotlib
@@ -15,6 +14,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+
+from pipeline.io._files import read_csv, read_json  # noqa: E402
 
 PERCENT = 100.0
 
@@ -37,7 +38,7 @@ def _save(fig: plt.Figure, path: Path) -> str:
 
 
 def _read(path: Path) -> pd.DataFrame:
-    return pd.read_csv(path, comment="#")
+    return read_csv(path, "a calibration table")
 
 
 def _read_optional(path: Path) -> pd.DataFrame:
@@ -179,7 +180,7 @@ def calibration_context(results_dir: Path, fig_dir: Path) -> dict | None:
     for result_path in fits:
         folder = result_path.parent.parent
         name = folder.name
-        result = json.loads(result_path.read_text(encoding="utf-8"))
+        result = read_json(result_path, "a calibration result")
         fit = result_path.parent
         figures = []
         curves = _read(fit / "curves.csv")

@@ -8,6 +8,7 @@ from pathlib import Path
 import pandas as pd
 
 from pipeline.config import WorkflowConfig
+from pipeline.io._files import read_csv
 
 PHASES = ("pore", "binder", "sucrose", "aluminium")
 
@@ -26,7 +27,7 @@ def ct_context(cfg: WorkflowConfig, results: Path, fig_dir: Path) -> list[dict] 
         entries = []
         for scan_id, row in scans.iterrows():
             folder = ct_dir / scan_id
-            table = pd.read_csv(folder / "thresholds.csv", comment="#")
+            table = read_csv(folder / "thresholds.csv", "a threshold table")
             entries.append(
                 {
                     "scan_id": scan_id,
@@ -39,7 +40,7 @@ def ct_context(cfg: WorkflowConfig, results: Path, fig_dir: Path) -> list[dict] 
                 }
             )
         comparison = ct_dir / "specimens" / specimen_id
-        differences = pd.read_csv(comparison / "differences.csv", comment="#")
+        differences = read_csv(comparison / "differences.csv", "a scan comparison")
         specimens.append(
             {
                 "specimen_id": specimen_id,

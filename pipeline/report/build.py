@@ -9,11 +9,11 @@ from typing import Any
 
 import jinja2
 import pandas as pd
-import xarray as xr
 
 from pipeline import __version__
 from pipeline.config import WorkflowConfig
 from pipeline.io import atomic_directory, provenance, sha256, write_text_atomic
+from pipeline.io._files import read_csv, read_json, read_netcdf, reading
 from pipeline.report import _figures as figures
 from pipeline.report._calibration import calibration_context
 from pipeline.report._ct import ct_context
@@ -22,11 +22,12 @@ TEMPLATES = Path(__file__).resolve().parent / "templates"
 
 
 def _read_csv(path: Path) -> pd.DataFrame:
-    return pd.read_csv(path, comment="#")
+    return read_csv(path, "a results table (run the workflow's earlier stages first)")
 
 
 def _curve(path: Path) -> pd.DataFrame:
-    with xr.open_dataset(path, engine="netcdf4") as dataset:
+    dataset = read_netcdf(path, "a reduced test curve")
+    with reading(path, "a reduced test curve"):
         return dataset[["strain_1", "stress_MPa"]].to_dataframe()
 
 
@@ -166,7 +167,9 @@ def _figure_folder(folder: Path, fig_dir: Path) -> list[dict]:
     index = folder / "figures.json"
     if not index.exists():
         return []
-    figures = json.loads(index.read_text(encoding="utf-8"))["figures"]
+    figures = read_json(index, "a figure index")
+    with reading(index, "a figure index"):
+        figures = figures["figures"]
     for figure in figures:
         shutil.copy(folder / figure["path"], fig_dir / figure["path"])
         figure["src"] = f"figures/{figure['path']}"

@@ -80,7 +80,9 @@ def test_duplicated_id(config_dir):
 
 def test_missing_sheet(config_dir):
     (config_dir / "scans.tsv").unlink()
-    with pytest.raises(InputError, match="scans.tsv: file not found"):
+    with pytest.raises(
+        InputError, match=r"scans.tsv: cannot read the sheet \(No such file or directory\)"
+    ):
         load_config("config/config.yaml")
 
 
