@@ -38,8 +38,16 @@ DEFAULTS: dict[str, Any] = {
     "refine_nfev": 2000,
     "n_agree": 0,
     "workers": None,
+    "force": False,
     "sensitivity": {"relative_change": 0.25, "sobol_samples": 64, "sobol_range": 0.2},
 }
+
+
+#: Fewest data points per free parameter that a calibration accepts without --force.
+POINTS_PER_PARAMETER = 10
+
+#: Test kinds that unload: damage (Eq. 5.13) and the endochronic branches act on unloading.
+UNLOADING_KINDS = ("cyclic", "loading_unloading")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -54,6 +62,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     _common(fit)
     fit.add_argument("--progress", action="store_true", help="show a progress bar")
+    fit.add_argument(
+        "--force",
+        action="store_true",
+        help="fit even when the data cannot determine the model: fewer than "
+        f"{POINTS_PER_PARAMETER} data points per free parameter, or damage and endochronic "
+        "branches without a test that unloads (as calibration.force: true)",
+    )
     fit.set_defaults(func=_calibrate)
 
     check = subparsers.add_parser(
@@ -142,12 +157,66 @@ def _preset_branches(cfg: WorkflowConfig, formulation: str) -> int:
     return presets.load(entry["preset"]).N if entry.get("preset") else 3
 
 
-def _cycle_table(cfg: WorkflowConfig, test_id: str, strain, stress, model) -> pd.DataFrame:
+def check_determined(
+    cfg: WorkflowConfig, formulation: str, options: dict, n_branches: int, curves: dict
+) -> None:
+    """Refuse a fit that the data cannot determine (unless ``options["force"]``).
+
+    A fit needs `POINTS_PER_PARAMETER` data points per free parameter, and a test that
+    unloads (cyclic or loading-unloading) for the damage parameters and the endochronic
+    branches: a monotonic loading alone cannot tell them from the elastic branch.
+
+    Raises
+    ------
+    InputError
+        Naming the config file, the formulation, the tests and the data that are needed.
+    """
+    from mechanics.calibration import ParameterSpace
+
+    if options["force"]:
+        return
+    space = ParameterSpace(
+        M=options["n_ogden"],
+        N=n_branches,
+        P=options["n_branch_terms"],
+        damage=options["damage"],
+        fit_offset=options["fit_offset"],
+    )
+    kinds = {cfg.test(t)["kind"] for t in curves}
+    where = f"calibration of '{formulation}' on {', '.join(curves)}"
+    unloading = [name for name, on in (("damage", options["damage"]), (
+        "endochronic branches", n_branches > 0)) if on]  # fmt: skip
+    if unloading and not kinds & set(UNLOADING_KINDS):
+        raise InputError(
+            f"{where}: {' and '.join(unloading)} cannot be identified from "
+            f"{'/'.join(sorted(kinds))} tests alone; add a test that unloads ("
+            f"{' or '.join(UNLOADING_KINDS)}) to calibration.fit_kinds, or set damage: false "
+            "and n_branches: 0, or pass --force",
+            cfg.path,
+        )
+    n_points = sum(strain.size for strain, _ in curves.values())
+    needed = POINTS_PER_PARAMETER * space.size
+    if n_points < needed:
+        raise InputError(
+            f"{where}: {n_points} data points for {space.size} free parameters; a fit needs "
+            f"at least {needed} ({POINTS_PER_PARAMETER} per parameter): add tests or longer "
+            "records, fit fewer parameters (n_ogden, n_branches, n_branch_terms, damage, "
+            "fit_offset), or pass --force",
+            cfg.path,
+        )
+
+
+def _cycle_table(
+    cfg: WorkflowConfig, test_id: str, strain, stress, model, path: Path
+) -> pd.DataFrame:
     from pipeline.cyclic import reduce_cycles
 
     row = cfg.test(test_id)
-    measured = reduce_cycles(strain, stress, row["strain_max"], row["strain_min"])
-    simulated = reduce_cycles(strain, model, row["strain_max"], row["strain_min"])
+    try:
+        measured = reduce_cycles(strain, stress, row["strain_max"], row["strain_min"])
+        simulated = reduce_cycles(strain, model, row["strain_max"], row["strain_min"])
+    except InputError as error:
+        raise InputError(f"test '{test_id}': {error.problem}", path) from None
     table = measured.merge(simulated, on="cycle", suffixes=("", "_model"))
     table.insert(0, "test_id", test_id)
     return table
@@ -175,6 +244,8 @@ def _calibrate(args: argparse.Namespace) -> int:
     n_branches = options["n_branches"]
     if n_branches is None:
         n_branches = _preset_branches(cfg, args.formulation)
+    options["force"] = options["force"] or args.force
+    check_determined(cfg, args.formulation, options, n_branches, curves)
     record = provenance(inputs, {"calibration": options, "formulation": args.formulation})
     import warnings
 
@@ -208,8 +279,8 @@ def _calibrate(args: argparse.Namespace) -> int:
         write_csv_atomic(tmp / "starts.csv", result.starts, record)
         write_csv_atomic(tmp / "curves.csv", _curves(result, curves, cfg), record)
         cycles = [
-            _cycle_table(cfg, t, *curves[t], result.simulate(curves[t][0]))
-            for t in ids
+            _cycle_table(cfg, t, *curves[t], result.simulate(curves[t][0]), path)
+            for t, path in zip(ids, inputs, strict=True)
             if cfg.test(t)["kind"] == "cyclic"
         ]
         cycles_frame = pd.concat(cycles, ignore_index=True) if cycles else pd.DataFrame()

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline._errors import InputError
+from pipeline.ct._thresholds import check_fractions
 from pipeline.io._files import read_json, reading
 
 
@@ -101,6 +102,8 @@ def ct_phantom(args: argparse.Namespace) -> int:
         )
     else:
         raise InputError("ct-phantom: expected --fractions or --formulations with --formulation")
+    source = "--fractions" if args.fractions is not None else "--porosity and --formulation"
+    check_fractions(fractions, field=f"ct-phantom {source}")
     spec = PhantomSpec(
         shape=tuple(args.shape),
         voxel_size_um=args.voxel_size_um,
@@ -193,6 +196,7 @@ def _targets(args, v_voi_mm3: float, h_voi_mm: float) -> tuple[dict, dict]:
         fractions = data.get("fractions", data) if isinstance(data, dict) else None
         if not isinstance(fractions, dict):
             raise InputError("expected a mapping 'fractions': phase -> volume fraction", path)
+        check_fractions(fractions, path)
         return fractions, {"source": "targets_json"}
     if not (args.formulations and args.formulation and args.weight_g and args.height_mm):
         raise InputError(
@@ -388,7 +392,12 @@ def ct_tessellate(args: argparse.Namespace) -> int:
         "ring_width_mm": args.ring_width_mm,
         "r_max_mm": args.r_max_mm,
     }
-    ds = radial_tessellation(labels, labels.voxel_size_mm, axis=axis, **geometry)
+    try:
+        ds = radial_tessellation(labels, labels.voxel_size_mm, axis=axis, **geometry)
+    except InputError as error:
+        if error.path is not None:
+            raise
+        raise InputError(error.problem, args.labels) from None
     record = provenance(inputs, {"geometry": geometry, "voxel_size_um": labels.voxel_size_um})
     write_netcdf_atomic(args.out, ds, record)
     write_csv_atomic(args.profiles_csv, radial_profiles([ds], [Path(args.labels).stem]), record)

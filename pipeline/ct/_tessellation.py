@@ -321,7 +321,26 @@ class TessellationAccumulator:
         )
 
     def add(self, z0: int, block: np.ndarray) -> None:
-        """Count the labels of slices ``z0 … z0 + len(block) − 1``."""
+        """Count the labels of slices ``z0 … z0 + len(block) − 1``.
+
+        Raises
+        ------
+        InputError
+            A block that is not integer or holds values outside the labels 0-4 (e.g. the
+            gray values of a scan rather than the labels of ``ct-segment``).
+        """
+        block = np.asarray(block)
+        if not np.issubdtype(block.dtype, np.integer):
+            raise InputError(
+                f"labels: expected integer labels 0-4, got {block.dtype} values (slices "
+                f"{z0}-{z0 + len(block) - 1})"
+            )
+        if block.size and (block.min() < 0 or block.max() > len(PHASES)):
+            raise InputError(
+                f"labels: values {block.min()}-{block.max()} in slices {z0}-"
+                f"{z0 + len(block) - 1}; expected the labels 0-4 of ct-segment (0 outside, "
+                "1 pore, 2 binder, 3 sucrose, 4 aluminium), not gray values"
+            )
         block = np.ascontiguousarray(block, dtype=np.uint8)
         z1 = z0 + block.shape[0]
         self.counts += _count_elements(

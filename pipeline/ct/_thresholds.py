@@ -190,17 +190,37 @@ def _key_at_least(primary, secondary, tie, p, s, t) -> np.ndarray:
     return (primary > p) | ((primary == p) & ((secondary > s) | ((secondary == s) & (tie >= t))))
 
 
-def _check_fractions(fractions: Mapping[str, float]) -> tuple[tuple[str, ...], np.ndarray]:
+def check_fractions(
+    fractions: Mapping[str, float], path: str | None = None, field: str = "fractions"
+) -> tuple[tuple[str, ...], np.ndarray]:
+    """Phases and values of volume fractions: finite, non-negative, summing to 1 ± 1e-6.
+
+    ``path`` and ``field`` name where the fractions came from (a targets file, an option).
+
+    Raises
+    ------
+    InputError
+        Fewer than two phases, a negative, non-numeric or non-finite fraction, or a sum
+        off 1 by more than 1e-6; the message names the file and the field.
+    """
     if not isinstance(fractions, Mapping) or len(fractions) < 2:
         raise InputError(
-            "fractions: expected an ordered mapping phase -> fraction with at least two phases"
+            f"{field}: expected an ordered mapping phase -> fraction with at least two phases",
+            path,
         )
     phases = tuple(str(p) for p in fractions)
-    f = np.array([float(v) for v in fractions.values()])
+    try:
+        f = np.array([float(v) for v in fractions.values()])
+    except (TypeError, ValueError):
+        raise InputError(f"{field}: expected numbers, got {dict(fractions)}", path) from None
     if np.any(~np.isfinite(f)) or np.any(f < 0):
-        raise InputError(f"fractions: expected non-negative fractions, got {dict(fractions)}")
+        raise InputError(f"{field}: expected non-negative fractions, got {dict(fractions)}", path)
     if abs(f.sum() - 1.0) > _FRACTION_SUM_TOLERANCE:
-        raise InputError(f"fractions: expected fractions summing to 1, got sum {f.sum():.8f}")
+        raise InputError(
+            f"{field}: expected fractions summing to 1 (within {_FRACTION_SUM_TOLERANCE:g}), "
+            f"got sum {f.sum():.8g} for {dict(fractions)}",
+            path,
+        )
     return phases, f / f.sum()
 
 
@@ -257,7 +277,7 @@ def fraction_thresholds(
     uniform the split is exact in expectation, with a standard deviation of
     :math:`\sqrt{q (1 - q) c} / N` (below 10⁻⁷ for a full scan).
     """
-    phases, f = _check_fractions(fractions)
+    phases, f = check_fractions(fractions)
     if isinstance(values, GrayHistogram):
         return _from_histogram(values, phases, f)
     values = np.asarray(values)

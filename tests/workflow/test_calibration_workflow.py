@@ -138,7 +138,9 @@ def test_bad_input_names_the_file(workdir, calibrated):
     base = ["--config", "config/config.yaml", "--results", "results", "--out-dir", "x"]
     with pytest.raises(InputError, match="formulation '99-99'"):
         _compax(["calibrate", "--formulation", "99-99", *base])
-    with pytest.raises(InputError, match="calibration result not found"):
+    with pytest.raises(
+        InputError, match="cannot read a calibration result: No such file or directory"
+    ):
         _compax(["validate-calibration", "--formulation", "85-15", "--calibration",
                  "missing.json", *base])  # fmt: skip
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 
 import numpy as np
 import pandas as pd
@@ -232,3 +233,70 @@ def test_cupping_from_reference_summary_and_zarr_labels(tmp_path, small_scan):
     bad.write_text("{}")
     with pytest.raises(InputError, match="cupping_coefficient"):
         _segment(tmp_path, small_scan["slices"], "z2", [*truth, "--cupping-from", bad])
+
+
+def _tessellate(labels, tmp_path, voxel_um=10):
+    return _run(
+        ["ct-tessellate", labels, "--voxel-size-um", voxel_um, "--n-discs", 1, "--n-sectors", 4,
+         "--ring-width-mm", 0.05, "--r-max-mm", 0.15, "--out", tmp_path / "t.nc",
+         "--profiles-csv", tmp_path / "p.csv"]
+    )  # fmt: skip
+
+
+def test_tessellate_refuses_gray_values(workflow, tmp_path):
+    """An 8-bit scan slice is no label stack: values above 4 are refused, nothing written."""
+    root, _ = workflow
+    gray = tmp_path / "gray.tif"
+    tifffile.imwrite(gray, np.full((4, 40, 40), 200, np.uint8), photometric="minisblack")
+    with pytest.raises(InputError) as info:
+        _tessellate(gray, tmp_path)
+    assert str(info.value).startswith(f"{gray}: labels: values 200-200 in slices 0-3")
+    assert "expected the labels 0-4 of ct-segment" in str(info.value)
+    assert not (tmp_path / "t.nc").exists()
+    labels = tmp_path / "labels.tif"
+    tifffile.imwrite(labels, np.full((4, 40, 40), 2, np.uint8), photometric="minisblack")
+    assert _tessellate(labels, tmp_path) == 0
+
+
+@pytest.mark.parametrize(
+    ("fractions", "needle"),
+    [
+        ((0.1, 0.5, 0.6, 0.4), "expected fractions summing to 1 (within 1e-06), got sum 1.6"),
+        ((0.1, 0.5, 0.5, -0.1), "expected non-negative fractions"),
+        ((0.1, 0.3, 0.3, 0.3 + 2e-6), "got sum 1.000002"),
+    ],
+)
+def test_phantom_fractions_must_sum_to_one(tmp_path, fractions, needle):
+    with pytest.raises(InputError, match=r"ct-phantom --fractions: .*" + re.escape(needle)):
+        _run(["ct-phantom", "--out-dir", tmp_path / "p", "--shape", 4, 20, 20,
+              "--fractions", *fractions])  # fmt: skip
+    assert not (tmp_path / "p").exists()
+
+
+@pytest.mark.parametrize(
+    "fractions",
+    [
+        {"pore": 0.1, "binder": 0.5, "sucrose": 0.6, "aluminium": 0.1},
+        {"pore": -0.1, "binder": 0.5, "sucrose": 0.5, "aluminium": 0.1},
+        {"pore": "a lot", "binder": 0.5},
+    ],
+)
+def test_segment_targets_must_sum_to_one_and_name_the_file(workflow, tmp_path, fractions):
+    root, _ = workflow
+    targets = tmp_path / "targets.json"
+    targets.write_text(json.dumps({"fractions": fractions}))
+    with pytest.raises(InputError) as info:
+        _segment(tmp_path, root / "A", "x", ["--targets-json", targets])
+    assert str(info.value).startswith(f"{targets}: fractions: expected ")
+    assert not (tmp_path / "x" / "labels.tif").exists()
+
+
+def test_malformed_targets_and_summary_files(workflow, tmp_path):
+    root, outs = workflow
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(InputError, match=r"bad.json: cannot read target fractions: Expecting"):
+        _segment(tmp_path, root / "A", "x", ["--targets-json", bad])
+    with pytest.raises(InputError, match=r"bad.json: cannot read a ct-segment summary"):
+        _run(["ct-tessellate", outs["A"] / "labels.tif", "--summary", bad, "--out",
+              tmp_path / "t.nc", "--profiles-csv", tmp_path / "p.csv"])  # fmt: skip
