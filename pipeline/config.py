@@ -189,8 +189,8 @@ def check_consistency(
                     f"(not in {config['specimens']})",
                     config[sheet],
                 )
-    cyclic = tests[tests["kind"] == "cyclic"]
-    bad = cyclic[cyclic["strain_min"] >= cyclic["strain_max"]]
+    cyclic = tests[tests["kind"] == "cyclic"]  # the schema gives these both levels
+    bad = cyclic[cyclic["strain_min"] >= cyclic["strain_max"]] if len(cyclic) else cyclic
     if len(bad):
         raise InputError(
             f"row '{bad.index[0]}': strain_min must be below strain_max", config["tests"]

@@ -105,13 +105,17 @@ def find_header(rows: Rows, columns: Mapping[str, str] | None = None) -> int | N
 def unrecognised(rows: Rows) -> InputError:
     """The error for a file in no known format, showing the header line looked at.
 
-    That line is the one above the first row of numbers (the first line if there is none).
+    That line is the one above the first row of numbers, or above a units row there (the
+    first line if there is no row of numbers).
     """
     line, fields = rows.rows[0]
-    for (above, names), (_, cells) in zip(rows.rows, rows.rows[1:], strict=False):
-        filled = [cell for cell in cells if cell]
+    for k in range(1, len(rows.rows)):
+        filled = [cell for cell in rows.rows[k][1] if cell]
         if len(filled) >= 2 and all(looks_numeric(cell) for cell in filled):
-            line, fields = above, names
+            header = k - 1
+            if header > 0 and all(_is_unit(cell) for cell in rows.rows[header][1] if cell):
+                header -= 1
+            line, fields = rows.rows[header]
             break
     shown = rows.delimiter.join(fields)
     shown = shown if len(shown) <= 120 else shown[:117] + "..."
@@ -121,6 +125,16 @@ def unrecognised(rows: Rows) -> InputError:
         "time_column, displacement_column and force_column in the test sheet",
         rows.path,
     )
+
+
+def _is_unit(cell: str) -> bool:
+    for quantity in QUANTITIES:
+        try:
+            unit_factor(quantity, cell, "")
+        except InputError:
+            continue
+        return True
+    return False
 
 
 def check_supported(rows: Rows) -> None:

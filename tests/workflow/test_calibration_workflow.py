@@ -173,3 +173,31 @@ def test_parameter_table_keeps_table_6_1_order_across_formulations():
         )
     ]
     assert positions == sorted(positions)
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        (
+            {"fit_kinds": ["monotonic"]},
+            r"config/fit\.yaml: calibration of '85-15' on m1: damage and endochronic branches "
+            r"cannot be identified from monotonic tests alone; add a test that unloads \(cyclic "
+            r"or loading_unloading\) to calibration\.fit_kinds, or set damage: false and "
+            r"n_branches: 0, or pass --force",
+        ),
+        (
+            {"fit_kinds": ["monotonic"], "damage": False, "n_branches": 0, "n_ogden": 200},
+            r"config/fit\.yaml: calibration of '85-15' on m1: \d+ data points for 401 free "
+            r"parameters; a fit needs at least 4010 \(10 per parameter\)",
+        ),
+    ],
+)
+def test_underdetermined_fit_is_refused(workdir, monkeypatch, changes, message):
+    monkeypatch.chdir(workdir)
+    config = yaml.safe_load((workdir / "config" / "config.yaml").read_text())
+    config["calibration"].update(changes)
+    (workdir / "config" / "fit.yaml").write_text(yaml.safe_dump(config))
+    base = ["--config", "config/fit.yaml", "--formulation", "85-15", "--results", "results"]
+    with pytest.raises(InputError, match=message):
+        _compax(["calibrate", *base, "--out-dir", "refused"])
+    assert not (workdir / "refused").exists()
