@@ -1,15 +1,15 @@
 """Glue between the Snakefile and the compax command line.
 
-Rules never build shell strings from config values: they call :func:`compax` with an
-argument list, which runs the ``compax`` command line in a subprocess (no shell) with
-its output in the rule's log.
+Rules never build shell strings from config values: their ``shell:`` is :data:`COMPAX`,
+which runs the ``compax`` command line on the rule's argument list, each element quoted by
+Snakemake, with its output in the rule's log.
 """
 
 from __future__ import annotations
 
-import subprocess
+import shlex
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -17,24 +17,18 @@ import pandas as pd
 
 from pipeline.config import SHEETS, check_unique_ids, read_sheet, read_tsv
 
-
-def compax(args: Sequence[Any], log: str | Path) -> None:
-    """Run ``compax *args`` in a subprocess with stdout and stderr in ``log``.
-
-    Raises
-    ------
-    RuntimeError
-        The command failed; the message carries the last line of the log (the one-line
-        error of the command line) so Snakemake shows it without opening the log.
-    """
-    argv = [sys.executable, "-m", "pipeline.cli", *map(str, args)]
-    Path(log).parent.mkdir(parents=True, exist_ok=True)
-    with open(log, "w", encoding="utf-8") as handle:
-        code = subprocess.run(argv, stdout=handle, stderr=subprocess.STDOUT, check=False)
-    if code.returncode != 0:
-        lines = Path(log).read_text(encoding="utf-8").strip().splitlines()
-        last = lines[-1] if lines else "(no output)"
-        raise RuntimeError(f"compax {args[0]} failed (exit {code.returncode}): {last}")
+#: The shell command of every rule: ``compax`` with the rule's ``params.args``, a list that
+#: Snakemake quotes element by element (no config value is ever parsed by the shell). The
+#: command's stdout and stderr go to the rule's log, which is also ``$COMPAX_LOG`` (where
+#: an internal error's traceback goes); on failure the last line of the log, the one-line
+#: compax error, is printed with the log's path, so Snakemake shows the message and no
+#: Python frames.
+COMPAX = (
+    ": > {log:q}; COMPAX_LOG={log:q} "
+    + shlex.quote(sys.executable)
+    + " -m pipeline.cli {params.args:q} >> {log:q} 2>&1"
+    " || {{ code=$?; printf '%s (log: %s)\\n' \"$(tail -n 1 {log:q})\" {log:q} >&2; exit $code; }}"
+)
 
 
 def read_validated_sheet(

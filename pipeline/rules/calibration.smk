@@ -1,7 +1,7 @@
 # Calibration (Ch. 5.4, 6.2): per formulation, fit the endochronic-damage model to its
 # virgin cyclic + monotonic tests, validate it on its unloading tests not used in the fit
 # (Ch. 5.4.4) and run the sensitivity study (Ch. 5.5).
-from pipeline.workflow import compax
+from pipeline.workflow import COMPAX
 
 _CALIBRATION = config.get("calibration") or {}
 _FIT_KINDS = _CALIBRATION.get("fit_kinds", ["cyclic", "monotonic"])
@@ -39,10 +39,11 @@ rule calibrate_formulation:
     log:
         f"{RESULTS}/logs/calibration/{{formulation}}-fit.log",
     params:
-        config=workflow.configfiles[0],
-    run:
-        compax(["calibrate", "--config", params.config, "--formulation", wildcards.formulation,
-                "--results", RESULTS, "--out-dir", Path(output.result).parent], log[0])
+        args=lambda wc, output: ["calibrate", "--config", workflow.configfiles[0],
+                                 "--formulation", wc.formulation, "--results", RESULTS,
+                                 "--out-dir", Path(output.result).parent],
+    shell:
+        COMPAX
 
 
 rule validate_calibration:
@@ -56,12 +57,12 @@ rule validate_calibration:
     log:
         f"{RESULTS}/logs/calibration/{{formulation}}-validation.log",
     params:
-        config=workflow.configfiles[0],
-    run:
-        compax(["validate-calibration", "--config", params.config,
-                "--formulation", wildcards.formulation, "--results", RESULTS,
-                "--calibration", input.result,
-                "--out-dir", Path(output.validation).parent], log[0])
+        args=lambda wc, input, output: ["validate-calibration", "--config",
+                                        workflow.configfiles[0], "--formulation", wc.formulation,
+                                        "--results", RESULTS, "--calibration", input.result,
+                                        "--out-dir", Path(output.validation).parent],
+    shell:
+        COMPAX
 
 
 rule calibration_sensitivity:
@@ -75,12 +76,12 @@ rule calibration_sensitivity:
     log:
         f"{RESULTS}/logs/calibration/{{formulation}}-sensitivity.log",
     params:
-        config=workflow.configfiles[0],
-    run:
-        compax(["sensitivity", "--config", params.config,
-                "--formulation", wildcards.formulation, "--results", RESULTS,
-                "--calibration", input.result,
-                "--out-dir", Path(output.sobol).parent], log[0])
+        args=lambda wc, input, output: ["sensitivity", "--config", workflow.configfiles[0],
+                                        "--formulation", wc.formulation, "--results", RESULTS,
+                                        "--calibration", input.result,
+                                        "--out-dir", Path(output.sobol).parent],
+    shell:
+        COMPAX
 
 
 rule calibration:

@@ -1,5 +1,5 @@
 # Contact laws (Ch. 2-3) and the packing solver (Ch. 1.2): curves of the report.
-from pipeline.workflow import compax
+from pipeline.workflow import COMPAX
 
 
 rule contact_figures:
@@ -7,8 +7,10 @@ rule contact_figures:
         directory(f"{RESULTS}/contact"),
     log:
         f"{RESULTS}/logs/contact.log",
-    run:
-        compax(["contact-figures", "--out", output[0]], log[0])
+    params:
+        args=lambda wc, output: ["contact-figures", "--out", output[0]],
+    shell:
+        COMPAX
 
 
 rule packing_figures:
@@ -16,5 +18,7 @@ rule packing_figures:
         directory(f"{RESULTS}/packing"),
     log:
         f"{RESULTS}/logs/packing.log",
-    run:
-        compax(["packing-figures", "--out", output[0]], log[0])
+    params:
+        args=lambda wc, output: ["packing-figures", "--out", output[0]],
+    shell:
+        COMPAX

@@ -4,7 +4,7 @@ import re
 
 import pandas as pd
 
-from pipeline.workflow import compax
+from pipeline.workflow import COMPAX
 
 CT = config.get("ct", {})
 CT_PRE = CT.get("preprocess", {})
@@ -63,6 +63,21 @@ def _ct_segment_args(scan):
     return args
 
 
+def _ct_phantom_args(scan, out_dir):
+    """ct-phantom command line of a phantom scan (config ct.phantoms)."""
+    o = CT_PHANTOMS[scan]
+    return ["ct-phantom", "--out-dir", out_dir, "--name", scan,
+            "--shape", *o.get("shape", [48, 128, 128]),
+            "--voxel-size-um", o.get("voxel_size_um", 10.0),
+            "--diameter-mm", o.get("diameter_mm", 1.1),
+            "--formulations", config["formulations"],
+            "--formulation", SPECIMENS.loc[SCANS.loc[scan, _SPECIMEN_COLUMN], "formulation"],
+            "--porosity", o.get("porosity", 0.09),
+            "--sucrose-size-um", *o.get("sucrose_size_um", [106.0, 355.0]),
+            "--core-enrichment", o.get("core_enrichment", 0.0),
+            "--seed", o.get("seed", 0), "--noise-seed", o.get("noise_seed", 0)]
+
+
 rule ct_phantom:
     output:
         directory("{path}"),
@@ -71,21 +86,10 @@ rule ct_phantom:
     wildcard_constraints:
         path=_ct_ids([SCANS.loc[s, "path"] for s in CT_PHANTOMS if s in SCANS.index]),
     params:
-        scan=lambda wc: SCANS.index[SCANS["path"] == wc.path][0],
-        options=lambda wc: CT_PHANTOMS[SCANS.index[SCANS["path"] == wc.path][0]],
-    run:
-        o = params.options
-        compax(["ct-phantom", "--out-dir", output[0], "--name", params.scan,
-                "--shape", *o.get("shape", [48, 128, 128]),
-                "--voxel-size-um", o.get("voxel_size_um", 10.0),
-                "--diameter-mm", o.get("diameter_mm", 1.1),
-                "--formulations", config["formulations"],
-                "--formulation", SPECIMENS.loc[SCANS.loc[params.scan, _SPECIMEN_COLUMN],
-                                               "formulation"],
-                "--porosity", o.get("porosity", 0.09),
-                "--sucrose-size-um", *o.get("sucrose_size_um", [106.0, 355.0]),
-                "--core-enrichment", o.get("core_enrichment", 0.0),
-                "--seed", o.get("seed", 0), "--noise-seed", o.get("noise_seed", 0)], log[0])
+        args=lambda wc, output: _ct_phantom_args(SCANS.index[SCANS["path"] == wc.path][0],
+                                                 output[0]),
+    shell:
+        COMPAX
 
 
 rule ct_segment:
@@ -125,15 +129,16 @@ rule ct_segment:
     wildcard_constraints:
         scan=_ct_ids(SCANS.index),
     params:
-        options=lambda wc: _ct_segment_args(wc.scan),
+        args=lambda wc, input, output: [
+            "ct-segment", input.stack, *_ct_segment_args(wc.scan),
+            "--labels", output.labels, "--thresholds", output.thresholds,
+            "--summary", output.summary, "--histogram-png", output.histogram,
+            "--axial-png", output.axial, "--transverse-png", output.transverse],
     threads: 2
     resources:
         mem_mb=2500,
-    run:
-        compax(["ct-segment", input.stack, *params.options,
-                "--labels", output.labels, "--thresholds", output.thresholds,
-                "--summary", output.summary, "--histogram-png", output.histogram,
-                "--axial-png", output.axial, "--transverse-png", output.transverse], log[0])
+    shell:
+        COMPAX
 
 
 rule ct_tessellate:
@@ -148,16 +153,16 @@ rule ct_tessellate:
     wildcard_constraints:
         scan=_ct_ids(SCANS.index),
     params:
-        geometry=[
+        args=lambda wc, input, output: [
+            "ct-tessellate", input.labels, "--summary", input.summary,
             "--n-discs", CT_TESS.get("n_discs", 3),
             "--n-sectors", CT_TESS.get("n_sectors", 20),
             "--ring-width-mm", CT_TESS.get("ring_width_mm", 0.6),
             "--r-max-mm", CT_TESS.get("r_max_mm", 12.0),
-        ],
+            "--out", output.tessellation, "--profiles-csv", output.profiles],
     threads: 2
-    run:
-        compax(["ct-tessellate", input.labels, "--summary", input.summary, *params.geometry,
-                "--out", output.tessellation, "--profiles-csv", output.profiles], log[0])
+    shell:
+        COMPAX
 
 
 rule ct_compare:
@@ -190,14 +195,14 @@ rule ct_compare:
     wildcard_constraints:
         specimen=_ct_ids(CT_SPECIMENS),
     params:
-        names=lambda wc: [SCANS.loc[s, "state"] for s in _ct_scans_of(wc.specimen)],
-        n_boot=CT_CMP.get("n_boot", 2000),
-        alpha=CT_CMP.get("alpha", 0.05),
-    run:
-        compax(["ct-compare", *input.tessellations, "--names", *params.names,
-                "--n-boot", params.n_boot, "--alpha", params.alpha,
-                "--profiles-csv", output.profiles, "--differences-csv", output.differences,
-                "--figure-dir", output.figures], log[0])
+        args=lambda wc, input, output: [
+            "ct-compare", *input.tessellations,
+            "--names", *[SCANS.loc[s, "state"] for s in _ct_scans_of(wc.specimen)],
+            "--n-boot", CT_CMP.get("n_boot", 2000), "--alpha", CT_CMP.get("alpha", 0.05),
+            "--profiles-csv", output.profiles, "--differences-csv", output.differences,
+            "--figure-dir", output.figures],
+    shell:
+        COMPAX
 
 
 rule ct_all:

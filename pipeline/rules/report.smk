@@ -20,7 +20,7 @@ rule report:
     log:
         f"{RESULTS}/logs/report.log",
     params:
-        config=workflow.configfiles[0],
-    run:
-        compax(["report", "--config", params.config, "--results", RESULTS,
-                "--out", output[0]], log[0])
+        args=lambda wc, output: ["report", "--config", workflow.configfiles[0],
+                                 "--results", RESULTS, "--out", output[0]],
+    shell:
+        COMPAX

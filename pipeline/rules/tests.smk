@@ -1,7 +1,7 @@
 # Mechanical tests: raw machine export -> nominal curve, per-cycle metrics, test summary.
 import re
 
-from pipeline.workflow import compax
+from pipeline.workflow import COMPAX
 
 CYCLIC_TESTS = TESTS.index[TESTS["kind"] == "cyclic"].tolist()
 OTHER_TESTS = TESTS.index[TESTS["kind"] != "cyclic"].tolist()
@@ -30,10 +30,10 @@ rule reduce_cyclic_test:
     wildcard_constraints:
         test=_ids_regex(CYCLIC_TESTS),
     params:
-        config=workflow.configfiles[0],
-    run:
-        compax(["reduce-test", "--config", params.config, "--test", wildcards.test,
-                "--out-dir", Path(output.summary).parent], log[0])
+        args=lambda wc, output: ["reduce-test", "--config", workflow.configfiles[0],
+                                 "--test", wc.test, "--out-dir", Path(output.summary).parent],
+    shell:
+        COMPAX
 
 
 rule reduce_test:
@@ -48,10 +48,10 @@ rule reduce_test:
     wildcard_constraints:
         test=_ids_regex(OTHER_TESTS),
     params:
-        config=workflow.configfiles[0],
-    run:
-        compax(["reduce-test", "--config", params.config, "--test", wildcards.test,
-                "--out-dir", Path(output.summary).parent], log[0])
+        args=lambda wc, output: ["reduce-test", "--config", workflow.configfiles[0],
+                                 "--test", wc.test, "--out-dir", Path(output.summary).parent],
+    shell:
+        COMPAX
 
 
 rule summarize_tests:
@@ -81,7 +81,7 @@ rule summarize_tests:
     log:
         f"{RESULTS}/logs/tests/summary.log",
     params:
-        config=workflow.configfiles[0],
-    run:
-        compax(["summarize-tests", "--config", params.config,
-                "--results", f"{RESULTS}/tests"], log[0])
+        args=["summarize-tests", "--config", workflow.configfiles[0],
+              "--results", f"{RESULTS}/tests"],
+    shell:
+        COMPAX

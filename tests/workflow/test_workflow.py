@@ -146,6 +146,27 @@ def test_bad_raw_file_fails_cleanly(workdir, tmp_path):
     assert not out.exists() or not any(out.iterdir())
 
 
+def test_failing_rule_shows_the_compax_line_and_the_log(workdir, tmp_path):
+    """Under Snakemake a bad raw file gives the one-line compax error, its log path and no
+    Python frames."""
+    raw = workdir / "resources" / "demo" / "tests" / "cy.csv"
+    broken = tmp_path / "cy-broken.csv"
+    lines = raw.read_text().splitlines()
+    broken.write_text("\n".join(lines[: 2 * len(lines) // 3]) + "\n")
+    shutil.copytree(workdir / "config", tmp_path / "config")
+    sheet = tmp_path / "config" / "tests.tsv"
+    sheet.write_text(sheet.read_text().replace("resources/demo/tests/cy.csv", str(broken)))
+    run = _snakemake(tmp_path, "results/tests/cy/summary.json")
+    assert run.returncode != 0
+    log = "results/logs/tests/cy.log"
+    line = next(x for x in run.stderr.splitlines() if x.startswith("compax reduce-test:"))
+    assert line.startswith(f"compax reduce-test: error: {broken}: test 'cy': found ")
+    assert line.endswith(f"n_cycles = 3 (log: {log})")
+    assert 'File "' not in run.stderr and "Traceback" not in run.stderr
+    assert (tmp_path / log).read_text().strip().endswith("n_cycles = 3")
+    assert not (tmp_path / "results" / "tests" / "cy" / "summary.json").exists()
+
+
 def test_snakemake_report(workdir):
     """Outputs are marked with report(...): Snakemake's own report builds (zip form)."""
     run = _snakemake(workdir, "--report", "report.zip")
