@@ -73,7 +73,15 @@ def read_sheet(path: str | Path, sheet: str, schema_dir: Path | None = None) -> 
     schema_file, id_column = SHEETS[sheet]
     frame = read_tsv(path, id_column)
     frame.columns = [str(c).strip() for c in frame.columns]
-    validator = jsonschema.Draft202012Validator(_schema(schema_file, schema_dir))
+    schema = _schema(schema_file, schema_dir)
+    missing = [c for c in schema["required"] if c not in frame.columns]
+    if missing:
+        raise InputError(
+            f"header line: missing column(s) {', '.join(missing)} (expected tab-separated "
+            f"columns {', '.join(schema['properties'])})",
+            path,
+        )
+    validator = jsonschema.Draft202012Validator(schema)
     for number, record in enumerate(frame.to_dict("records"), start=2):
         record = {k: _plain(v) for k, v in record.items() if not _missing(v)}
         error = jsonschema.exceptions.best_match(validator.iter_errors(record))

@@ -47,7 +47,7 @@ class Rows:
 def read_rows(path: str | Path) -> Rows:
     """Read a delimited text file into non-blank rows.
 
-    A missing, unreadable or empty file is an InputError.
+    A missing, unreadable or empty file, or one of comment lines only, is an InputError.
     """
     path = Path(path)
     try:
@@ -75,6 +75,10 @@ def read_rows(path: str | Path) -> Rows:
     except csv.Error as error:
         problem = f"line {reader.line_num + 1}: not delimited text ({error})"
         raise InputError(problem, path) from None
+    if not rows:
+        raise InputError(
+            "the file holds only comment lines (expected column names and data)", path
+        )
     return Rows(rows, comments, delimiter, path)
 
 
