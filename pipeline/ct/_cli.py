@@ -188,16 +188,20 @@ def _register_segment(subparsers) -> None:
     p.set_defaults(func=ct_segment)
 
 
-def _targets(args, v_voi_mm3: float, h_voi_mm: float) -> tuple[dict, dict]:
+def _target_file(path: Path) -> dict:
+    """The checked fractions of a ``--targets-json`` file (``fractions`` or the top level)."""
+    data = read_json(path, "target fractions")
+    fractions = data.get("fractions", data) if isinstance(data, dict) else None
+    if not isinstance(fractions, dict):
+        raise InputError("expected a mapping 'fractions': phase -> volume fraction", path)
+    check_fractions(fractions, path)
+    return fractions
+
+
+def _targets(args, given: dict | None, v_voi_mm3: float, h_voi_mm: float) -> tuple[dict, dict]:
     """Target volume fractions and the record of how they were obtained."""
-    if args.targets_json:
-        path = Path(args.targets_json)
-        data = read_json(path, "target fractions")
-        fractions = data.get("fractions", data) if isinstance(data, dict) else None
-        if not isinstance(fractions, dict):
-            raise InputError("expected a mapping 'fractions': phase -> volume fraction", path)
-        check_fractions(fractions, path)
-        return fractions, {"source": "targets_json"}
+    if given is not None:
+        return given, {"source": "targets_json"}
     if not (args.formulations and args.formulation and args.weight_g and args.height_mm):
         raise InputError(
             "ct-segment: expected --targets-json, or --formulations, --formulation, "
@@ -255,6 +259,8 @@ def ct_segment(args: argparse.Namespace) -> int:
     from pipeline.io.ct_labels import is_zarr
     from pipeline.io.ct_stack import open_stack
 
+    # A bad targets file is refused before the scan is read.
+    given = _target_file(Path(args.targets_json)) if args.targets_json else None
     stack = open_stack(
         args.stack,
         voxel_size_um=args.voxel_size_um,
@@ -270,7 +276,7 @@ def ct_segment(args: argparse.Namespace) -> int:
     if args.cupping_from:
         cupping = _reference_cupping(args.cupping_from)
     survey = survey_scan(stack, settings, cupping_coefficient=cupping)
-    targets, target_record = _targets(args, survey.v_voi_mm3, survey.h_voi_mm)
+    targets, target_record = _targets(args, given, survey.v_voi_mm3, survey.h_voi_mm)
     client = _dask_client(args.scheduler)
     hist = scan_histogram(stack, survey, settings, client=client)
     thresholds = scan_thresholds(hist, targets, method=args.method)

@@ -54,8 +54,14 @@ def read_rows(path: str | Path) -> Rows:
         raw = path.read_bytes()
     except OSError as error:
         raise InputError(f"cannot read the file ({error.strerror})", path) from None
+    text = _decode(raw)
+    controls = sum(ord(c) < 32 and c not in "\t\r\n" for c in text[:4096])
+    if controls > 0.01 * len(text[:4096]):
+        raise InputError(
+            "not a text file (binary data); expected a delimited text export (CSV)", path
+        )
     # Only CR and LF end lines (str.splitlines would also split at U+0085, U+2028, ...).
-    lines = re.split(r"\r\n|\r|\n", _decode(raw))
+    lines = re.split(r"\r\n|\r|\n", text)
     content = [line for line in lines if line.strip()]
     if not content:
         raise InputError("the file is empty", path)
@@ -85,6 +91,10 @@ def read_rows(path: str | Path) -> Rows:
 def _decode(raw: bytes) -> str:
     if raw.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):
         return raw.decode("utf-16")
+    # UTF-16 without a byte-order mark: ASCII text with every other byte zero.
+    for zeros, encoding in ((raw[1::2], "utf-16-le"), (raw[0::2], "utf-16-be")):
+        if len(raw) >= 4 and len(raw) % 2 == 0 and zeros.count(0) == len(zeros):
+            return raw.decode(encoding, errors="replace")
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError:  # machine PCs often export in the Windows code page

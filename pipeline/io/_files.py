@@ -67,5 +67,5 @@ def read_netcdf(path: str | Path, what: str):
     """A netCDF file, loaded into memory (the file is closed on return)."""
     import xarray as xr
 
-    with reading(path, what), xr.open_dataset(path) as data:
+    with reading(path, what), xr.open_dataset(path, engine="netcdf4") as data:
         return data.load()

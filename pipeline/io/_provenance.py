@@ -8,6 +8,7 @@ reruns are byte-identical.
 from __future__ import annotations
 
 import contextlib
+import glob
 import hashlib
 import json
 import os
@@ -86,10 +87,13 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
 
     The temporary file lives in the destination directory so the final ``os.replace``
     is atomic. On any exception the temporary file is removed and ``path`` is left as it
-    was (absent, or the previous version).
+    was (absent, or the previous version). A process killed outright (SIGKILL, power
+    loss) leaves only its hidden ``.<name>.*.part`` temporary, which the next write of
+    ``path`` removes.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     os.close(fd)
     tmp_path = Path(tmp)
@@ -108,6 +112,7 @@ def atomic_directory(path: str | Path) -> Iterator[Path]:
     """Yield a temporary folder beside ``path``; it replaces ``path`` only on success."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale(path)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent))
     try:
         yield tmp
@@ -118,6 +123,16 @@ def atomic_directory(path: str | Path) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _remove_stale(path: Path) -> None:
+    """Remove the temporaries that a killed writer of ``path`` left (one writer per path:
+    a workflow never has two jobs writing the same output)."""
+    for stale in path.parent.glob(f".{glob.escape(path.name)}.*.part"):
+        if stale.is_dir():
+            shutil.rmtree(stale, ignore_errors=True)
+        else:
+            stale.unlink(missing_ok=True)
 
 
 def _umask() -> int:

@@ -142,7 +142,7 @@ RAW_FILES = {
     "binary file": (
         np.random.default_rng(1).integers(0, 256, 4000, dtype=np.uint8).tobytes(),
         {},
-        "raw.csv: ",
+        "raw.csv: not a text file (binary data); expected a delimited text export (CSV)",
     ),
 }
 
@@ -256,7 +256,7 @@ def test_calibrate_with_a_curve_that_is_not_netcdf(project, capsys):
     _one_line(
         capsys.readouterr().err,
         "compax calibrate: error: results/tests/t1/curve.nc: cannot read the reduced curve of "
-        "test 't1': ",
+        "test 't1': NetCDF: Unknown file format",
     )
     assert not (project / "fit").exists()
 
@@ -305,4 +305,44 @@ def test_library_warning_joins_the_error_line(project, capsys, monkeypatch):
         err,
         "compax reduce-test: error: scan.tif: cannot read slice 3 [warned: TiffPage 3: "
         "truncated file (UserWarning from",
+    )
+
+
+def test_utf16_export_without_byte_order_mark(project, capsys):
+    _sheet(project, _export().encode("utf-16-le"))
+    code, out, err = _reduce(capsys)
+    assert code == 0, err
+    assert "t1: monotonic, 60 samples" in out
+
+
+def _tessellate(capsys, stack: Path) -> tuple[int, str]:
+    code = main(["ct-tessellate", str(stack), "--voxel-size-um", "10", "--out", "t.nc",
+                 "--profiles-csv", "p.csv"])  # fmt: skip
+    return code, capsys.readouterr().err.strip()
+
+
+def test_truncated_tiff_warning_joins_the_error_line(project, capsys):
+    import tifffile
+
+    full = project / "full.tif"
+    tifffile.imwrite(full, np.ones((4, 40, 40), np.uint8), photometric="minisblack")
+    data = full.read_bytes()
+    (project / "cut.tif").write_bytes(data[: len(data) // 2])
+    code, err = _tessellate(capsys, project / "cut.tif")
+    assert code == 2
+    _one_line(
+        err, "compax ct-tessellate: error: ", "cut.tif: ", "[warned: ", "(logged by tifffile)"
+    )
+
+
+def test_targets_are_checked_before_the_scan_is_read(project, capsys):
+    (project / "targets.json").write_text('{"fractions": {"pore": 0.3, "binder": 0.5}}')
+    code = main(["ct-segment", "no-such-scan", "--targets-json", "targets.json", "--labels",
+                 "l.zarr", "--thresholds", "t.csv", "--summary", "s.json", "--histogram-png",
+                 "h.png", "--axial-png", "a.png", "--transverse-png", "tr.png"])  # fmt: skip
+    assert code == 2
+    _one_line(
+        capsys.readouterr().err,
+        "compax ct-segment: error: targets.json: fractions: expected fractions summing to 1 "
+        "(within 1e-06), got sum 0.8",
     )
