@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pandas as pd
@@ -178,3 +181,73 @@ def test_snakemake_report(workdir):
     assert any(n.endswith("cycles.csv") for n in names)
     assert sum(n.endswith("/cycles.csv") for n in names) == 2  # cy and cy-aged
     assert any(n.endswith("/index.html") and "/raw/" in n for n in names)  # comparison report
+
+
+def _visible(results: Path) -> list[Path]:
+    """Output files under ``results`` (not logs, not hidden temporaries)."""
+    return [
+        p for p in results.rglob("*")
+        if p.is_file() and "logs" not in p.relative_to(results).parts
+        and not any(part.startswith(".") for part in p.relative_to(results).parts)
+    ]  # fmt: skip
+
+
+def _kill_during(root: Path, reference: Path, target: str, log: str) -> None:
+    """Run Snakemake for ``target`` and SIGKILL it (and its jobs) while the job writing
+    ``log`` runs; meanwhile every visible table must be the complete one.
+
+    The kill comes a delay after the job started; if the job was done by then, its outputs
+    are removed and it is tried again with a shorter delay.
+    """
+    command = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
+               "--cores", "2", target]  # fmt: skip
+    for delay in (2.0, 1.0, 0.5, 0.25, 0.1):
+        _run([*command[:4], "--unlock"], root)
+        (root / log).unlink(missing_ok=True)
+        proc = subprocess.Popen(
+            command, cwd=root, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )  # fmt: skip
+        started, deadline = None, time.monotonic() + 900
+        try:
+            while proc.poll() is None and time.monotonic() < deadline:
+                for path in _visible(root / "results"):
+                    if path.suffix in {".csv", ".json"}:
+                        expected = reference / path.relative_to(root)
+                        assert path.read_bytes() == expected.read_bytes(), f"partial {path}"
+                if started is None and (root / log).exists():
+                    started = time.monotonic()
+                if started is not None and time.monotonic() - started > delay:
+                    break
+                time.sleep(0.05)
+        finally:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        assert started is not None, f"{log} never appeared"
+        if not (root / target).exists():
+            return  # killed in the middle of the job
+        shutil.rmtree((root / target).parent)
+    raise AssertionError(f"the job of {target} always ended within 0.1 s")
+
+
+def test_sigkill_mid_calibration_and_mid_segmentation(workdir, tmp_path):
+    """Killed outright in the middle of a calibration and of a ct-segment, the workflow
+    leaves no partial output visible, and its rerun writes byte-identical outputs."""
+    root = tmp_path / "crash"
+    for folder in ("config", "resources"):
+        shutil.copytree(workdir / folder, root / folder)
+    fit = "results/calibration/85-15/fit/result.json"
+    scan = "results/ct/85-15-05-virgin-before/segmentation.json"
+    _kill_during(root, workdir, fit, "results/logs/calibration/85-15-fit.log")
+    _kill_during(root, workdir, scan, "results/logs/ct/85-15-05-virgin-before_segment.log")
+
+    assert _run([sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
+                 "--unlock"], root).returncode == 0  # fmt: skip
+    run = _snakemake(root, "--rerun-incomplete", fit, scan)
+    assert run.returncode == 0, run.stderr[-3000:]
+    outputs = [p for p in _visible(root / "results") if p.suffix in {".csv", ".json"}]
+    for folder in ("calibration/85-15/fit", "ct/85-15-05-virgin-before"):
+        assert any(str(p).startswith(str(root / "results" / folder)) for p in outputs)
+    for path in outputs:
+        assert path.read_bytes() == (workdir / path.relative_to(root)).read_bytes(), path
+    assert not [p for p in (root / "results").rglob("*.part")]
