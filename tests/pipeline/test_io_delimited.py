@@ -280,3 +280,17 @@ def test_every_accepted_unit_round_trips_through_a_file(tmp_path, quantity, unit
     raw = read_test_file(path)
     assert raw.units[quantity] == unit
     check(raw, t, d, F, rtol=1e-9)  # the writers keep 10 significant digits
+
+
+def test_sheet_schema_lists_exactly_the_accepted_units():
+    import json
+    from pathlib import Path
+
+    schema = json.loads(
+        (Path(__file__).resolve().parents[2] / "config/schema/tests.schema.json").read_text()
+    )
+    for quantity in SYMBOLS:
+        assert schema["properties"][f"{quantity}_unit"]["enum"] == [
+            *accepted_units(quantity),
+            None,
+        ]
