@@ -1,0 +1,212 @@
+r"""Ogden stresses as isotropic matrix functions, with robust divided differences (numba).
+
+In terms of the isochoric right Cauchy–Green tensor :math:`\bar{\mathbf C}`, an Ogden
+energy :math:`\Psi = \sum_i \frac{\mu_i}{\alpha_i}(\operatorname{tr}\bar{\mathbf C}^{\alpha_i/2}
+- 3)` (Eqs 5.10, 5.21) has the fictitious stress
+
+.. math:: \hat{\mathbf S} = 2\frac{\partial\Psi}{\partial\bar{\mathbf C}}
+          = f(\bar{\mathbf C}), \qquad f(c) = \sum_i \mu_i c^{\beta_i},
+          \quad \beta_i = \alpha_i/2 - 1,
+
+a matrix function: :math:`f(\bar{\mathbf C}) = \sum_a f(c_a)\, \mathbf N_a\otimes\mathbf N_a`
+for the eigenpairs :math:`(c_a, \mathbf N_a) = (\bar\lambda_a^2, \mathbf N_a)`. Its first and
+second derivatives follow from the Daleckii–Krein formulas: in the eigenbasis,
+
+.. math:: \mathrm Df[\mathbf X]_{ab} = f^{[1]}(c_a, c_b)\, X_{ab}, \qquad
+          \mathrm D^2 f[\mathbf Y, \mathbf X]_{ab} = \sum_k f^{[2]}(c_a, c_k, c_b)
+          (Y_{ak} X_{kb} + X_{ak} Y_{kb}),
+
+with the divided differences :math:`f^{[1]}(a, b) = (f(a) - f(b))/(a - b)` and
+:math:`f^{[2]}(a, b, c) = (f^{[1]}(b, c) - f^{[1]}(a, b))/(c - a)`. At equal eigenvalues
+(the identity, any uniaxial state) these are limits, :math:`f^{[1]}(a, a) = f'(a)`,
+:math:`f^{[2]}(a, a, a) = f''(a)/2`; they are evaluated here by Taylor series about the
+midpoint (mean) of nearly equal arguments, and by the quotients elsewhere, so that they are
+accurate to round-off for any spread of the eigenvalues.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_JIT = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract"}}
+
+# Relative spread below which the quotients lose more digits than the Taylor series'
+# truncation error (about spread^8 for f1, spread^7 for f2).
+_F1_TAYLOR = 1e-2
+_F2_TAYLOR = 2e-2
+_JACOBI_SWEEPS = 50
+
+
+@njit(**_JIT)
+def eigh3(A, w, Q):
+    r"""Eigen-decomposition of a symmetric 3 × 3 matrix by cyclic Jacobi rotations.
+
+    Jacobi is accurate for (nearly) equal eigenvalues, where closed-form cubic roots lose
+    the orthogonality of the eigenvectors.
+
+    Parameters
+    ----------
+    A : (3, 3) float64 ndarray
+        Symmetric matrix (not modified).
+    w : (3,) float64 ndarray
+        Receives the eigenvalues.
+    Q : (3, 3) float64 ndarray
+        Receives the orthonormal eigenvectors as columns: ``A = Q diag(w) Q^T``.
+    """
+    a00, a11, a22 = A[0, 0], A[1, 1], A[2, 2]
+    a01, a02, a12 = A[0, 1], A[0, 2], A[1, 2]
+    for i in range(3):
+        for j in range(3):
+            Q[i, j] = 1.0 if i == j else 0.0
+    scale = abs(a00) + abs(a11) + abs(a22) + 1e-300
+    for _ in range(_JACOBI_SWEEPS):
+        off = abs(a01) + abs(a02) + abs(a12)
+        if off <= 1e-17 * scale:
+            break
+        for p, q in ((0, 1), (0, 2), (1, 2)):
+            if p == 0 and q == 1:
+                apq, app, aqq = a01, a00, a11
+            elif p == 0:
+                apq, app, aqq = a02, a00, a22
+            else:
+                apq, app, aqq = a12, a11, a22
+            if apq == 0.0:
+                continue
+            theta = (aqq - app) / (2.0 * apq)
+            t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+            cs = 1.0 / math.sqrt(t * t + 1.0)
+            sn = t * cs
+            # Rotate rows/columns p, q of the symmetric matrix (r is the third index).
+            if p == 0 and q == 1:
+                a00, a11 = app - t * apq, aqq + t * apq
+                a01 = 0.0
+                a02, a12 = cs * a02 - sn * a12, sn * a02 + cs * a12
+            elif p == 0:
+                a00, a22 = app - t * apq, aqq + t * apq
+                a02 = 0.0
+                a01, a12 = cs * a01 - sn * a12, sn * a01 + cs * a12
+            else:
+                a11, a22 = app - t * apq, aqq + t * apq
+                a12 = 0.0
+                a01, a02 = cs * a01 - sn * a02, sn * a01 + cs * a02
+            for k in range(3):
+                qp, qq = Q[k, p], Q[k, q]
+                Q[k, p] = cs * qp - sn * qq
+                Q[k, q] = sn * qp + cs * qq
+    w[0], w[1], w[2] = a00, a11, a22
+
+
+@njit(**_JIT)
+def _derivatives(x, mu, beta, n, out):
+    """f^(k)(x) for k = 0..n of f(c) = sum_i mu_i c^beta_i, into out[0..n]."""
+    for k in range(n + 1):
+        out[k] = 0.0
+    lx = math.log(x)
+    for i in range(mu.shape[0]):
+        term = mu[i] * math.exp(beta[i] * lx)
+        for k in range(n + 1):
+            out[k] += term
+            term *= (beta[i] - k) / x
+
+
+@njit(**_JIT)
+def _first_difference(ca, cb, fa, fb, mu, beta, work):
+    if abs(ca - cb) > _F1_TAYLOR * max(ca, cb):
+        return (fa - fb) / (ca - cb)
+    # f[a, b] = sum over odd k of f^(k)(m) d^(k-1) / k!, d = (a - b)/2.
+    m = 0.5 * (ca + cb)
+    d2 = (0.5 * (ca - cb)) ** 2
+    _derivatives(m, mu, beta, 7, work)
+    return work[1] + d2 * (work[3] / 6.0 + d2 * (work[5] / 120.0 + d2 * work[7] / 5040.0))
+
+
+@njit(**_JIT)
+def _second_difference(x0, x1, x2, f1_01, f1_12, f1_02, mu, beta, work):
+    lo = min(x0, x1, x2)
+    hi = max(x0, x1, x2)
+    if hi - lo > _F2_TAYLOR * hi:
+        # f[x0, x1, x2] = (f[x1, x2] - f[x0, x1]) / (x2 - x0) with x0, x2 the extremes.
+        if x0 == lo and x2 == hi or x2 == lo and x0 == hi:
+            return (f1_12 - f1_01) / (x2 - x0)
+        if x1 == lo and x2 == hi or x2 == lo and x1 == hi:
+            return (f1_02 - f1_01) / (x2 - x1)
+        return (f1_12 - f1_02) / (x1 - x0)
+    # f[x0, x1, x2] = sum_n f^(n)(m)/n! h_(n-2)(delta), h_k the complete homogeneous
+    # symmetric polynomials of the deviations from the mean (power sums, p_1 = h_1 = 0).
+    m = (x0 + x1 + x2) / 3.0
+    d0, d1, d2 = x0 - m, x1 - m, x2 - m
+    p2 = d0 * d0 + d1 * d1 + d2 * d2
+    p3 = d0**3 + d1**3 + d2**3
+    p4 = d0**4 + d1**4 + d2**4
+    p5 = d0**5 + d1**5 + d2**5
+    h2 = p2 / 2.0
+    h3 = p3 / 3.0
+    h4 = (p2 * h2 + p4) / 4.0
+    h5 = (p2 * h3 + p3 * h2 + p5) / 5.0
+    _derivatives(m, mu, beta, 7, work)
+    return (
+        work[2] / 2.0
+        + work[4] / 24.0 * h2
+        + work[5] / 120.0 * h3
+        + work[6] / 720.0 * h4
+        + work[7] / 5040.0 * h5
+    )
+
+
+@njit(**_JIT)
+def matrix_function(c, logc, mu, beta, second, f, f1, f2, work):
+    r"""Values and divided differences of :math:`f(c) = \sum_i \mu_i c^{\beta_i}`.
+
+    Parameters
+    ----------
+    c, logc : (3,) float64 ndarray
+        Eigenvalues :math:`c_a > 0` and their logarithms.
+    mu, beta : (P,) float64 ndarray
+        :math:`\mu_i` and :math:`\beta_i = \alpha_i/2 - 1`.
+    second : bool
+        Also fill ``f2`` (needed by the tangent only).
+    f : (3,) float64 ndarray
+        Receives :math:`f(c_a)`.
+    f1 : (3, 3) float64 ndarray
+        Receives :math:`f^{[1]}(c_a, c_b)` (symmetric; :math:`f'(c_a)` on the diagonal).
+    f2 : (3, 3, 3) float64 ndarray
+        Receives :math:`f^{[2]}(c_a, c_k, c_b)`, symmetric in its three indices.
+    work : (8,) float64 ndarray
+        Scratch.
+    """
+    for a in range(3):
+        value = 0.0
+        slope = 0.0
+        for i in range(mu.shape[0]):
+            term = mu[i] * math.exp(beta[i] * logc[a])
+            value += term
+            slope += beta[i] * term
+        f[a] = value
+        f1[a, a] = slope / c[a]
+    for a, b in ((0, 1), (0, 2), (1, 2)):
+        value = _first_difference(c[a], c[b], f[a], f[b], mu, beta, work)
+        f1[a, b] = value
+        f1[b, a] = value
+    if not second:
+        return
+    for a in range(3):
+        for k in range(a, 3):
+            for b in range(k, 3):
+                value = _second_difference(
+                    c[a], c[k], c[b], f1[a, k], f1[k, b], f1[a, b], mu, beta, work
+                )
+                f2[a, k, b] = value
+                f2[a, b, k] = value
+                f2[k, a, b] = value
+                f2[k, b, a] = value
+                f2[b, a, k] = value
+                f2[b, k, a] = value
+
+
+def exponents(alpha) -> np.ndarray:
+    r""":math:`\beta_i = \alpha_i/2 - 1` of the fictitious Ogden stress :math:`\sum_i\mu_i
+    c^{\beta_i}`."""
+    return np.asarray(alpha, dtype=np.float64) / 2.0 - 1.0
