@@ -180,11 +180,17 @@ def _update_point(
     # Damage (5.13, 5.15): D = 0 while phi = phi_max.
     phi_max = max(s_in[7], phi)
     D = 0.0
+    omD = 1.0  # 1 - D, accurate also where D is within round-off of 1
     dD = 0.0  # dD/dphi
     if damage and phi < phi_max:
-        t = math.tanh((phi_max - phi) / m)
-        D = t**p
-        dD = -p * t ** (p - 1.0) * (1.0 - t * t) / m
+        # tanh x = (1 - u)/(1 + u), u = exp(-2x): log tanh x without cancellation.
+        x = (phi_max - phi) / m
+        u = math.exp(-2.0 * x)
+        om_u = -math.expm1(-2.0 * x)
+        log_t = (math.log1p(-u) if u < 0.5 else math.log(om_u)) - math.log1p(u)
+        D = math.exp(p * log_t)
+        omD = -math.expm1(p * log_t)
+        dD = -p * D * 4.0 * u / (om_u * (1.0 + u)) / m
 
     # Spectral decomposition of C-bar; the elastic branch (5.10) as f_e(C-bar).
     eigh3(Cb, cv, Q)
@@ -299,7 +305,7 @@ def _update_point(
         X[a, a] += (J * pvol - inv3 * trA) * j23 / cv[a]
     for a in range(3):
         for b in range(3):
-            X[a, b] *= 1.0 - D  # S in the eigenbasis
+            X[a, b] *= omD  # S in the eigenbasis
     _rotate(Q, X, Sh, False)
     for i in range(3):
         for k in range(3):
@@ -318,7 +324,7 @@ def _update_point(
 
     if tangent and not literal:
         _consistent_tangent(
-            F, Q, cv, A, g, M, T, trA, j23, J, pvol, kappa, D, dD, phi, Sh, dPdF, w2
+            F, Q, cv, A, g, M, T, trA, j23, J, pvol, kappa, omD, dD, phi, Sh, dPdF, w2
         )
     return 0
 
@@ -379,7 +385,7 @@ def _branch_literal(cv, fv, f1, trj, j23, Ye, inv_mu_j, B, X):
 
 @njit(**_JIT)
 def _consistent_tangent(
-    F, Q, cv, A, g, M, T, trA, j23, J, pvol, kappa, D, dD, phi, S_ref, dPdF, w2
+    F, Q, cv, A, g, M, T, trA, j23, J, pvol, kappa, omD, dD, phi, S_ref, dPdF, w2
 ):
     r"""dP/dF of the thesis-consistent form from the fictitious tangent M = 2 dA/dC-bar.
 
@@ -441,7 +447,7 @@ def _consistent_tangent(
             value -= (2.0 / 3.0) * Cinv_scale * (ci[I] * siso[K] + siso[I] * ci[K])
             # Volumetric: J p~ C^-1 x C^-1 - 2 J p C^-1 (.) C^-1.
             value += J * ptilde * j43 * ci[I] * ci[K] - 2.0 * J * pvol * j43 * odot
-            value *= 1.0 - D
+            value *= omD
             # Damage: -2 dD/dphi S_0 x C / phi, C = J^(2/3) C-bar.
             value -= 2.0 * dD / phi * s0[I] * cc[K] / j23
             Ct[I, K] = value
