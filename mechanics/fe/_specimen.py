@@ -236,9 +236,22 @@ class _Model:
         h = self.region.h
         self.points_zr = np.einsum("cai,aqc->iqc", self.mesh.points[self.mesh.cells], h)
         self.volume = 2.0 * np.pi * radius * self.region.dV
+        # the last converged increment, for the predictor of the next one
+        self._previous = self.field[0].values.copy()
+        self._displacement = 0.0
+        self._step = 0.0
 
     def solve(self, displacement: float, tolerance: float, max_iterations: int, monitor):
-        """Drive the platen to ``displacement`` (mm, downward) and return the force (N)."""
+        """Drive the platen to ``displacement`` (mm, downward) and return the force (N).
+
+        Newton starts from the secant predictor: the last converged increment of the
+        displacements, scaled to this increment of the platen displacement.
+        """
+        u = self.field[0].values.copy()
+        if self._step != 0.0:
+            self.field[0].values = u + (displacement - self._displacement) / self._step * (
+                u - self._previous
+            )
         self.boundaries["platen"].update(-displacement)
         dof0, dof1 = fem.dof.partition(self.field, self.boundaries)
         ext0 = fem.dof.apply(self.field, self.boundaries, dof0)
@@ -254,6 +267,9 @@ class _Model:
             plugins=[monitor],
         )
         self.field.link(result.x)
+        self._previous = u
+        self._step = displacement - self._displacement
+        self._displacement = displacement
         # the internal force at the platen dofs is the reaction, downward in compression
         return -float(result.fun.reshape(-1, 2)[self.top, 0].sum())
 
