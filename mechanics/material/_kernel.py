@@ -10,7 +10,7 @@ Layout of the state vector of a point (``state[k]``; tensors as the six componen
 
 ==============  ==============================================================
 0–5             :math:`\bar{\mathbf C}_n`
-6               :math:`\phi_n = |\mathbf C_n|`
+6               :math:`\phi_n`, :math:`|\bar{\mathbf C}_n|` or :math:`|\mathbf C_n|`
 7               :math:`\phi^\mathrm{max}_n`
 8, 9            :math:`z_n`, :math:`z_{\mathrm{ref},n}`
 10              sign of the last nonzero increment of :math:`\phi` (Eq. 5.34)
@@ -72,17 +72,39 @@ def _store_sym(X, v, off):
 @njit(**_JIT)
 def _rotate(Q, X, out, to_eigen):
     """out = Q^T X Q (to_eigen) or Q X Q^T, for symmetric X."""
-    for a in range(3):
-        for b in range(a, 3):
-            acc = 0.0
-            for i in range(3):
-                for j in range(3):
-                    if to_eigen:
-                        acc += Q[i, a] * X[i, j] * Q[j, b]
-                    else:
-                        acc += Q[a, i] * X[i, j] * Q[b, j]
-            out[a, b] = acc
-            out[b, a] = acc
+    t00 = t01 = t02 = t10 = t11 = t12 = t20 = t21 = t22 = 0.0
+    if to_eigen:
+        # T = X Q, out = Q^T T
+        t00 = X[0, 0] * Q[0, 0] + X[0, 1] * Q[1, 0] + X[0, 2] * Q[2, 0]
+        t01 = X[0, 0] * Q[0, 1] + X[0, 1] * Q[1, 1] + X[0, 2] * Q[2, 1]
+        t02 = X[0, 0] * Q[0, 2] + X[0, 1] * Q[1, 2] + X[0, 2] * Q[2, 2]
+        t10 = X[1, 0] * Q[0, 0] + X[1, 1] * Q[1, 0] + X[1, 2] * Q[2, 0]
+        t11 = X[1, 0] * Q[0, 1] + X[1, 1] * Q[1, 1] + X[1, 2] * Q[2, 1]
+        t12 = X[1, 0] * Q[0, 2] + X[1, 1] * Q[1, 2] + X[1, 2] * Q[2, 2]
+        t20 = X[2, 0] * Q[0, 0] + X[2, 1] * Q[1, 0] + X[2, 2] * Q[2, 0]
+        t21 = X[2, 0] * Q[0, 1] + X[2, 1] * Q[1, 1] + X[2, 2] * Q[2, 1]
+        t22 = X[2, 0] * Q[0, 2] + X[2, 1] * Q[1, 2] + X[2, 2] * Q[2, 2]
+        for a in range(3):
+            qa0, qa1, qa2 = Q[0, a], Q[1, a], Q[2, a]
+            out[a, 0] = qa0 * t00 + qa1 * t10 + qa2 * t20
+            out[a, 1] = qa0 * t01 + qa1 * t11 + qa2 * t21
+            out[a, 2] = qa0 * t02 + qa1 * t12 + qa2 * t22
+    else:
+        # T = X Q^T, out = Q T
+        t00 = X[0, 0] * Q[0, 0] + X[0, 1] * Q[0, 1] + X[0, 2] * Q[0, 2]
+        t01 = X[0, 0] * Q[1, 0] + X[0, 1] * Q[1, 1] + X[0, 2] * Q[1, 2]
+        t02 = X[0, 0] * Q[2, 0] + X[0, 1] * Q[2, 1] + X[0, 2] * Q[2, 2]
+        t10 = X[1, 0] * Q[0, 0] + X[1, 1] * Q[0, 1] + X[1, 2] * Q[0, 2]
+        t11 = X[1, 0] * Q[1, 0] + X[1, 1] * Q[1, 1] + X[1, 2] * Q[1, 2]
+        t12 = X[1, 0] * Q[2, 0] + X[1, 1] * Q[2, 1] + X[1, 2] * Q[2, 2]
+        t20 = X[2, 0] * Q[0, 0] + X[2, 1] * Q[0, 1] + X[2, 2] * Q[0, 2]
+        t21 = X[2, 0] * Q[1, 0] + X[2, 1] * Q[1, 1] + X[2, 2] * Q[1, 2]
+        t22 = X[2, 0] * Q[2, 0] + X[2, 1] * Q[2, 1] + X[2, 2] * Q[2, 2]
+        for a in range(3):
+            qa0, qa1, qa2 = Q[a, 0], Q[a, 1], Q[a, 2]
+            out[a, 0] = qa0 * t00 + qa1 * t10 + qa2 * t20
+            out[a, 1] = qa0 * t01 + qa1 * t11 + qa2 * t21
+            out[a, 2] = qa0 * t02 + qa1 * t12 + qa2 * t22
 
 
 @njit(**_JIT)
@@ -114,6 +136,7 @@ def _update_point(
     p,
     damage,
     kappa,
+    isochoric_phi,
     w,
     w2,
 ):
@@ -147,9 +170,9 @@ def _update_point(
         for b in range(3):
             Cb[a, b] = j23 * C[a, b]
             dCb[a, b] = Cb[a, b] - X[a, b]
-            phi += C[a, b] * C[a, b]
+            phi += Cb[a, b] * Cb[a, b] if isochoric_phi else C[a, b] * C[a, b]
             dC += dCb[a, b] * dCb[a, b]
-    phi = math.sqrt(phi)  # Eq. 5.14
+    phi = math.sqrt(phi)  # Eq. 5.14 with |C-bar| or |C|
     dC = math.sqrt(dC)  # |C-bar_n+1 - C-bar_n| of Eq. 5.33
 
     # Intrinsic time (5.33) with the reversal rule (5.34), judged against the last nonzero
@@ -324,8 +347,9 @@ def _update_point(
 
     if tangent and not literal:
         _consistent_tangent(
-            F, Q, cv, A, g, M, T, trA, j23, J, pvol, kappa, omD, dD, phi, Sh, dPdF, w2
-        )
+            F, Q, cv, A, g, M, T, trA, j23, J, pvol, kappa, omD, dD, phi, isochoric_phi, Sh,
+            dPdF, w2,
+        )  # fmt: skip
     return 0
 
 
@@ -385,7 +409,7 @@ def _branch_literal(cv, fv, f1, trj, j23, Ye, inv_mu_j, B, X):
 
 @njit(**_JIT)
 def _consistent_tangent(
-    F, Q, cv, A, g, M, T, trA, j23, J, pvol, kappa, omD, dD, phi, S_ref, dPdF, w2
+    F, Q, cv, A, g, M, T, trA, j23, J, pvol, kappa, omD, dD, phi, isochoric_phi, S_ref, dPdF, w2
 ):
     r"""dP/dF of the thesis-consistent form from the fictitious tangent M = 2 dA/dC-bar.
 
@@ -393,7 +417,11 @@ def _consistent_tangent(
               \mathbb P^T + \tfrac23 (\mathbf A:\bar{\mathbf C})\tilde{\mathbb P}
               - \tfrac23(\mathbf C^{-1}\otimes\mathbf S_\mathrm{iso}
               + \mathbf S_\mathrm{iso}\otimes\mathbf C^{-1})\big]
-              - 2\frac{\partial D}{\partial\phi}\,\mathbf S_0\otimes\frac{\mathbf C}{\phi}
+              - 2\frac{\partial D}{\partial\phi}\,\mathbf S_0\otimes
+              \frac{\partial\phi}{\partial\mathbf C}, \quad
+              \frac{\partial|\bar{\mathbf C}|}{\partial\mathbf C} = \frac{J^{-2/3}}{\phi}
+              \Big(\bar{\mathbf C} - \frac{\phi^2}{3}\bar{\mathbf C}^{-1}\Big), \quad
+              \frac{\partial|\mathbf C|}{\partial\mathbf C} = \frac{\mathbf C}{\phi}
 
     (all in the Mandel notation of the eigenbasis), then
     :math:`\partial P_{iJ}/\partial F_{kL} = \delta_{ik} S_{JL} + F_{iA} F_{kB}
@@ -448,8 +476,12 @@ def _consistent_tangent(
             # Volumetric: J p~ C^-1 x C^-1 - 2 J p C^-1 (.) C^-1.
             value += J * ptilde * j43 * ci[I] * ci[K] - 2.0 * J * pvol * j43 * odot
             value *= omD
-            # Damage: -2 dD/dphi S_0 x C / phi, C = J^(2/3) C-bar.
-            value -= 2.0 * dD / phi * s0[I] * cc[K] / j23
+            # Damage: -2 dD/dphi S_0 x dphi/dC.
+            if isochoric_phi:
+                dphi = j23 * (cc[K] - phi * phi / 3.0 * ci[K]) / phi
+            else:
+                dphi = cc[K] / (j23 * phi)  # C / phi, C = J^(2/3) C-bar
+            value -= 2.0 * dD * s0[I] * dphi
             Ct[I, K] = value
     # Mandel -> full components in the eigenbasis: T[a, c, b, d] = C_acbd.
     for I in range(6):
@@ -516,7 +548,7 @@ def _work():
         np.empty(3),  # fv
         np.empty((3, 3)),  # f1
         np.empty((3, 3, 3)),  # f2
-        np.empty(8),  # tw
+        np.empty(11),  # tw
         np.empty((3, 3)),  # A
         np.empty((3, 3)),  # X
         np.empty((3, 3)),  # Y
@@ -569,6 +601,7 @@ def update_points(
     p,
     damage,
     kappa,
+    isochoric_phi,
 ):
     r"""Advance every point by one step (thesis Ch. 5.3), in place.
 
@@ -595,6 +628,9 @@ def update_points(
     damage : bool
     kappa : float
         Bulk modulus of :math:`U(J) = \kappa (J - 1)^2/2`, MPa (0: no volumetric energy).
+    isochoric_phi : bool
+        Deformation measure of the damage (Eqs 5.13-5.15, 5.34): :math:`|\bar{\mathbf C}|`
+        or :math:`|\mathbf C|`.
 
     Returns
     -------
@@ -615,7 +651,7 @@ def update_points(
             bad[chunk] += _update_point(
                 F[q], state[q], new_state[q], P[q], dPdF[q], tangent and not literal, literal,
                 mu_e, beta_e, bmu, bbeta, inv_mu, inv_2gamma,
-                c_, s_, beta_c, beta_s, m, p, damage, kappa, w, w2,
+                c_, s_, beta_c, beta_s, m, p, damage, kappa, isochoric_phi, w, w2,
             )  # fmt: skip
             if numeric:
                 # Central differences of the stress update: the literal form's consistent
@@ -633,7 +669,7 @@ def update_points(
                             _update_point(
                                 Fp, state[q], sp, Pp, dPdF[q], False, True,
                                 mu_e, beta_e, bmu, bbeta, inv_mu, inv_2gamma,
-                                c_, s_, beta_c, beta_s, m, p, damage, kappa, w, w2,
+                                c_, s_, beta_c, beta_s, m, p, damage, kappa, isochoric_phi, w, w2,
                             )  # fmt: skip
                             for i in range(3):
                                 for Jx in range(3):

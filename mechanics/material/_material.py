@@ -13,6 +13,7 @@ from mechanics.material._spectral import exponents
 
 Form = Literal["consistent", "literal"]
 InitialInternalStress = Literal["zero", "elastic"]
+DamageMeasure = Literal["isochoric", "total"]
 
 #: Default bulk modulus, as a multiple of the total initial shear modulus (Poisson's ratio
 #: 0.4995: nearly incompressible, like the binder-dominated composite).
@@ -55,6 +56,16 @@ class EndochronicDamage:
         the driving stress of the branch at :math:`\mathbf F = \mathbf I` (as
         :func:`mechanics.simulate_uniaxial`'s option; identical to ``"zero"`` in the
         literal form, whose driving stress vanishes at the identity).
+    damage_measure : {"isochoric", "total"}, default "isochoric"
+        The deformation measure :math:`\phi` of the damage and of the reversal rule
+        (Eqs 5.13–5.15, 5.34): :math:`|\bar{\mathbf C}|` or, as Eq. 5.14 is printed,
+        :math:`|\mathbf C|`. The thesis's model is incompressible, where the two are equal.
+        With a volumetric energy they are not: :math:`|\mathbf C| < \sqrt 3` for any
+        :math:`J < 1`, so :math:`|\mathbf C|` would damage a virgin point under pressure
+        alone, and the cusp of :math:`D` at :math:`\phi^\mathrm{max}` (infinite slope for
+        :math:`p < 1`) is reached by volume changes at the level of round-off, which stalls a
+        finite-element Newton iteration. :math:`|\bar{\mathbf C}| \ge \sqrt 3` with
+        equality only at :math:`\bar{\mathbf C} = \mathbf I`.
 
     Notes
     -----
@@ -66,7 +77,7 @@ class EndochronicDamage:
     computes, for step :math:`n \to n+1`,
 
     .. math::
-        \phi = |\mathbf C| \ (5.14), \quad \phi^\mathrm{max}_{n+1} = \max(\phi^\mathrm{max}_n,
+        \phi = |\bar{\mathbf C}| \ (5.14), \quad \phi^\mathrm{max}_{n+1} = \max(\phi^\mathrm{max}_n,
         \phi) \ (5.15), \quad D = \tanh^p\frac{\phi^\mathrm{max} - \phi}{m} \ (5.13)
 
         \Delta z\, f\!\left(z_n + \tfrac{\Delta z}{2}\right) = |\bar{\mathbf C}_{n+1}
@@ -129,6 +140,7 @@ class EndochronicDamage:
         bulk_modulus: float | None = None,
         form: Form = "consistent",
         initial_internal_stress: InitialInternalStress = "zero",
+        damage_measure: DamageMeasure = "isochoric",
     ) -> None:
         if not isinstance(parameters, EndochronicParameters):
             raise MaterialError(
@@ -142,6 +154,10 @@ class EndochronicDamage:
                 f"initial_internal_stress: expected 'zero' or 'elastic', "
                 f"got {initial_internal_stress!r}"
             )
+        if damage_measure not in ("isochoric", "total"):
+            raise MaterialError(
+                f"damage_measure: expected 'isochoric' or 'total', got {damage_measure!r}"
+            )
         mu = parameters.total_stiffness
         if bulk_modulus is None:
             bulk_modulus = DEFAULT_BULK_FACTOR * mu
@@ -154,6 +170,7 @@ class EndochronicDamage:
         self.bulk_modulus = bulk_modulus
         self.form = form
         self.initial_internal_stress = initial_internal_stress
+        self.damage_measure = damage_measure
         self.shear_modulus = mu
         self.n_state = _kernel.n_state(parameters.N)
         N, P = parameters.N, parameters.P
@@ -174,6 +191,7 @@ class EndochronicDamage:
             parameters.p,
             parameters.damage,
             bulk_modulus,
+            damage_measure == "isochoric",
         )
         self._branch_sum = branch_mu.sum(axis=1)
 
@@ -265,7 +283,7 @@ class EndochronicDamage:
         -------
         dict of (n,) ndarray
             ``damage`` :math:`D` (Eq. 5.13), ``intrinsic_time`` :math:`z` (5.33),
-            ``z_ref`` (5.34), ``phi`` :math:`|\mathbf C|` (5.14), ``phi_max`` (5.15).
+            ``z_ref`` (5.34), ``phi`` (5.14, see ``damage_measure``), ``phi_max`` (5.15).
         """
         state = np.asarray(state, dtype=np.float64)
         if state.ndim != 2 or state.shape[1] != self.n_state:

@@ -52,7 +52,7 @@ def eigh3(A, w, Q):
     A : (3, 3) float64 ndarray
         Symmetric matrix (not modified).
     w : (3,) float64 ndarray
-        Receives the eigenvalues.
+        Receives the eigenvalues in ascending order.
     Q : (3, 3) float64 ndarray
         Receives the orthonormal eigenvectors as columns: ``A = Q diag(w) Q^T``.
     """
@@ -97,6 +97,13 @@ def eigh3(A, w, Q):
                 Q[k, p] = cs * qp - sn * qq
                 Q[k, q] = sn * qp + cs * qq
     w[0], w[1], w[2] = a00, a11, a22
+    # Ascending order (a column swap of Q per exchange).
+    for i in range(2):
+        for j in range(2 - i):
+            if w[j] > w[j + 1]:
+                w[j], w[j + 1] = w[j + 1], w[j]
+                for k in range(3):
+                    Q[k, j], Q[k, j + 1] = Q[k, j + 1], Q[k, j]
 
 
 @njit(**_JIT)
@@ -124,20 +131,16 @@ def _first_difference(ca, cb, fa, fb, mu, beta, work):
 
 
 @njit(**_JIT)
-def _second_difference(x0, x1, x2, f1_01, f1_12, f1_02, mu, beta, work):
-    lo = min(x0, x1, x2)
-    hi = max(x0, x1, x2)
+def _second_difference(lo, mid, hi, f1_lm, f1_mh, f2_hint, mu, beta, work):
+    """f[lo, mid, hi] for lo <= mid <= hi; f2_hint = f''(lo)/2 (all three equal)."""
     if hi - lo > _F2_TAYLOR * hi:
-        # f[x0, x1, x2] = (f[x1, x2] - f[x0, x1]) / (x2 - x0) with x0, x2 the extremes.
-        if x0 == lo and x2 == hi or x2 == lo and x0 == hi:
-            return (f1_12 - f1_01) / (x2 - x0)
-        if x1 == lo and x2 == hi or x2 == lo and x1 == hi:
-            return (f1_02 - f1_01) / (x2 - x1)
-        return (f1_12 - f1_02) / (x1 - x0)
+        return (f1_mh - f1_lm) / (hi - lo)
+    if hi == lo:
+        return f2_hint
     # f[x0, x1, x2] = sum_n f^(n)(m)/n! h_(n-2)(delta), h_k the complete homogeneous
     # symmetric polynomials of the deviations from the mean (power sums, p_1 = h_1 = 0).
-    m = (x0 + x1 + x2) / 3.0
-    d0, d1, d2 = x0 - m, x1 - m, x2 - m
+    m = (lo + mid + hi) / 3.0
+    d0, d1, d2 = lo - m, mid - m, hi - m
     p2 = d0 * d0 + d1 * d1 + d2 * d2
     p3 = d0**3 + d1**3 + d2**3
     p4 = d0**4 + d1**4 + d2**4
@@ -163,7 +166,7 @@ def matrix_function(c, logc, mu, beta, second, f, f1, f2, work):
     Parameters
     ----------
     c, logc : (3,) float64 ndarray
-        Eigenvalues :math:`c_a > 0` and their logarithms.
+        Eigenvalues :math:`c_1 \le c_2 \le c_3` (ascending, > 0) and their logarithms.
     mu, beta : (P,) float64 ndarray
         :math:`\mu_i` and :math:`\beta_i = \alpha_i/2 - 1`.
     second : bool
@@ -174,29 +177,35 @@ def matrix_function(c, logc, mu, beta, second, f, f1, f2, work):
         Receives :math:`f^{[1]}(c_a, c_b)` (symmetric; :math:`f'(c_a)` on the diagonal).
     f2 : (3, 3, 3) float64 ndarray
         Receives :math:`f^{[2]}(c_a, c_k, c_b)`, symmetric in its three indices.
-    work : (8,) float64 ndarray
+    work : (11,) float64 ndarray
         Scratch.
     """
+    taylor = work[:8]
+    half_f2 = work[8:11]
     for a in range(3):
         value = 0.0
         slope = 0.0
+        curve = 0.0
         for i in range(mu.shape[0]):
             term = mu[i] * math.exp(beta[i] * logc[a])
             value += term
             slope += beta[i] * term
+            curve += beta[i] * (beta[i] - 1.0) * term
         f[a] = value
         f1[a, a] = slope / c[a]
+        half_f2[a] = 0.5 * curve / (c[a] * c[a])
     for a, b in ((0, 1), (0, 2), (1, 2)):
-        value = _first_difference(c[a], c[b], f[a], f[b], mu, beta, work)
+        value = _first_difference(c[a], c[b], f[a], f[b], mu, beta, taylor)
         f1[a, b] = value
         f1[b, a] = value
     if not second:
         return
+    # The ten index triples a <= k <= b; the ascending order makes c_a, c_b the extremes.
     for a in range(3):
         for k in range(a, 3):
             for b in range(k, 3):
                 value = _second_difference(
-                    c[a], c[k], c[b], f1[a, k], f1[k, b], f1[a, b], mu, beta, work
+                    c[a], c[k], c[b], f1[a, k], f1[k, b], half_f2[a], mu, beta, taylor
                 )
                 f2[a, k, b] = value
                 f2[a, b, k] = value

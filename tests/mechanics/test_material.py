@@ -119,10 +119,13 @@ def test_objective_and_symmetric(form, seed):
 
 
 @pytest.mark.parametrize("name", ["85-00", "85-15", "85-30"])
-@pytest.mark.parametrize("bulk", [None, 0.0])
-def test_tangent_equals_central_differences_along_loading_and_after_reversal(name, bulk):
+@pytest.mark.parametrize(("bulk", "measure"), [(None, "isochoric"), (0.0, "isochoric"),
+                                               (None, "total")])  # fmt: skip
+def test_tangent_equals_central_differences_along_loading_and_after_reversal(
+    name, bulk, measure
+):
     rng = np.random.default_rng(7)
-    material = EndochronicDamage(presets.load(name), bulk_modulus=bulk)
+    material = EndochronicDamage(presets.load(name), bulk_modulus=bulk, damage_measure=measure)
     Fs = random_path(rng, 6)
     states, results = run_path(material, Fs)
     damaged = 0
@@ -177,10 +180,10 @@ def test_ogden_terms_robust_at_equal_stretches(stretches):
 def test_divided_differences_equal_their_definitions(c, spread, alpha):
     """f1 and f2 of f = mu c^beta equal the quotient definitions where those are accurate
     (spread >= 1e-2) and the derivative limits where the arguments coincide."""
-    base = np.array(c)
+    base = np.sort(c)
     cv = base[0] * (1.0 + spread * (base / base[0] - 1.0))
     mu, beta = np.array([1.3]), np.array([alpha / 2.0 - 1.0])
-    f, f1, f2, work = np.empty(3), np.empty((3, 3)), np.empty((3, 3, 3)), np.empty(8)
+    f, f1, f2, work = np.empty(3), np.empty((3, 3)), np.empty((3, 3, 3)), np.empty(11)
     matrix_function(cv, np.log(cv), mu, beta, True, f, f1, f2, work)
 
     def fn(x, k=0):
@@ -213,6 +216,7 @@ def test_jacobi_eigendecomposition(elements):
     w, Q = np.empty(3), np.empty((3, 3))
     eigh3(A, w, Q)
     np.testing.assert_allclose(Q @ np.diag(w) @ Q.T, A, atol=1e-13)
+    assert np.all(np.diff(w) >= 0.0)
     np.testing.assert_allclose(Q.T @ Q, np.eye(3), atol=1e-13)
 
 
@@ -270,6 +274,17 @@ def test_literal_and_consistent_forms_agree_without_endochronic_branches():
     np.testing.assert_allclose(literal_uniaxial(ogden, strain), simulate_uniaxial(ogden, strain))
 
 
+def test_pressure_alone_does_not_damage_with_the_isochoric_measure():
+    """J < 1 without distortion: |C-bar| = sqrt(3) stays at its maximum, whereas |C| drops
+    below sqrt(3) and Eq. 5.13 would damage the virgin point."""
+    params = presets.load("85-15")
+    F = np.diag([0.98, 0.98, 0.98])[None]
+    for measure, damaged in (("isochoric", False), ("total", True)):
+        material = EndochronicDamage(params, damage_measure=measure)
+        _, _, state = material.update(F, material.initial_state(1))
+        assert (material.state_variables(state)["damage"][0] > 0.0) == damaged
+
+
 def test_update_is_pure():
     material = EndochronicDamage(presets.load("85-30"))
     rng = np.random.default_rng(0)
@@ -297,7 +312,26 @@ def test_bad_input_is_refused_with_a_clear_message():
         EndochronicDamage(presets.load("85-15"), bulk_modulus=-1.0)
     with pytest.raises(MaterialError, match="form"):
         EndochronicDamage(presets.load("85-15"), form="dev-inside")
+    with pytest.raises(MaterialError, match="damage_measure"):
+        EndochronicDamage(presets.load("85-15"), damage_measure="C")
     with pytest.raises(ValueError, match=r"Eq\. 5\.11"):
         EndochronicParameters.from_dict(
             {**presets.load("85-15").to_dict(), "mu": [-0.7483]}
         )  # a parameter file that fails Eq. 5.11 never reaches the material
+
+
+@pytest.mark.parametrize("measure", ["isochoric", "total"])
+def test_numba_kernel_equals_the_numpy_implementation(measure):
+    """The point-by-point Mandel kernel and the full-tensor NumPy update agree to
+    round-off: stress, tangent and state, along loading and after a reversal."""
+    from mechanics.material._numpy import update_numpy
+
+    material = EndochronicDamage(presets.load("85-15"), damage_measure=measure)
+    state = material.initial_state(20)
+    for F in random_path(np.random.default_rng(11), 20):
+        P, dPdF, new = material.update(F, state)
+        P_np, dPdF_np, new_np = update_numpy(material, F, state)
+        np.testing.assert_allclose(P_np, P, atol=1e-12 * np.abs(P).max())
+        np.testing.assert_allclose(dPdF_np, dPdF, atol=1e-11 * np.abs(dPdF).max())
+        np.testing.assert_allclose(new_np, new, atol=1e-12)
+        state = new
