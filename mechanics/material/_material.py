@@ -77,8 +77,9 @@ class EndochronicDamage:
     computes, for step :math:`n \to n+1`,
 
     .. math::
-        \phi = |\bar{\mathbf C}| \ (5.14), \quad \phi^\mathrm{max}_{n+1} = \max(\phi^\mathrm{max}_n,
-        \phi) \ (5.15), \quad D = \tanh^p\frac{\phi^\mathrm{max} - \phi}{m} \ (5.13)
+        \phi = |\bar{\mathbf C}| \ (5.14), \quad
+        \phi^\mathrm{max}_{n+1} = \max(\phi^\mathrm{max}_n, \phi) \ (5.15), \quad
+        D = \tanh^p\frac{\phi^\mathrm{max} - \phi}{m} \ (5.13)
 
         \Delta z\, f\!\left(z_n + \tfrac{\Delta z}{2}\right) = |\bar{\mathbf C}_{n+1}
         - \bar{\mathbf C}_n| \quad (5.27, 5.33), \qquad z_\mathrm{ref} \text{ by } (5.34)

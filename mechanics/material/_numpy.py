@@ -112,7 +112,6 @@ def update_numpy(material: EndochronicDamage, F: np.ndarray, state: np.ndarray):
     par = material.parameters
     kappa = material.bulk_modulus
     F = np.asarray(F, dtype=float)
-    n = F.shape[0]
     new = np.array(state, dtype=float)
 
     # Kinematics.
@@ -185,7 +184,8 @@ def update_numpy(material: EndochronicDamage, F: np.ndarray, state: np.ndarray):
     inv_c = 1.0 / c
     trA = np.einsum("naa,na->n", A, c)
     p = kappa * (J - 1.0)
-    S_iso = j23[:, None, None] * (A - (trA / 3.0)[:, None, None] * np.einsum("na,ab->nab", inv_c, _I))
+    Cbar_inv = np.einsum("na,ab->nab", inv_c, _I)
+    S_iso = j23[:, None, None] * (A - (trA / 3.0)[:, None, None] * Cbar_inv)
     Cinv = j23[:, None] * inv_c
     S0 = S_iso + np.einsum("n,na,ab->nab", J * p, Cinv, _I)
     S = (1.0 - D)[:, None, None] * S0
@@ -194,7 +194,6 @@ def update_numpy(material: EndochronicDamage, F: np.ndarray, state: np.ndarray):
 
     # Tangent in the eigenbasis (full components), then dP/dF.
     Ci = np.einsum("na,ab->nab", Cinv, _I)
-    Cbar_inv = np.einsum("na,ab->nab", inv_c, _I)
     Cbar = np.einsum("na,ab->nab", c, _I)
     Pmat = _ISYM[None] - np.einsum("nab,ncd->nabcd", Cbar_inv, Cbar) / 3.0
     PT = _ISYM[None] - np.einsum("nab,ncd->nabcd", Cbar, Cbar_inv) / 3.0
