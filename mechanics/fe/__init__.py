@@ -14,6 +14,12 @@ and VTU, and averages them over the micro-CT tessellation grid.
 ... # doctest: +SKIP
 """
 
+from mechanics.fe._correction import (
+    CorrectedCalibration,
+    CorrectionOptions,
+    fe_corrected_calibration,
+    response_ratio,
+)
 from mechanics.fe._errors import IncrementError, SpecimenError
 from mechanics.fe._fields import FIELD_ATTRS
 from mechanics.fe._mesh import MIN_CELLS, SpecimenMesh, specimen_mesh
@@ -29,6 +35,8 @@ from mechanics.fe._specimen import (
 from mechanics.fe._tessellation import tessellation_average
 
 __all__ = [
+    "CorrectedCalibration",
+    "CorrectionOptions",
     "FIELD_ATTRS",
     "MIN_CELLS",
     "IncrementError",
@@ -38,6 +46,8 @@ __all__ = [
     "SpecimenMesh",
     "SpecimenOptions",
     "SpecimenResult",
+    "fe_corrected_calibration",
+    "response_ratio",
     "simulate_specimen",
     "specimen_mesh",
     "tessellation_average",
