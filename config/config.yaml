@@ -70,6 +70,16 @@ ct:                                  # micro-CT (Ch. 4.5-4.6)
       noise_seed: 2
       core_enrichment: 0.15
 
+fe:                                  # FE model of the specimen test (issue 21); options: config/schema
+  formulations: ["85-15"]            # the formulation with micro-CT scans; null: every calibrated one
+  # frictionless for now: the bonded model stalls in Newton at the first unloading with the
+  # endochronic material (switching of the reversal/damage state; see the FE stage notes)
+  platens: frictionless
+  n_radial: 4                        # coarse demo mesh, 16 cells: one 20-cycle run ~15 s
+  n_axial: 4
+  strain_step: 0.004                 # 821 increments for 20 cycles 0.16/0.08
+  max_corrections: 2                 # each: 3 FE runs + one calibration (~35 s on 2 cores)
+
 synthetic:                           # `compax demo-data`: the bundled synthetic dataset
   out_dir: resources/demo
   seed: 20201

@@ -20,6 +20,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "pipeline._cli_report",
     "pipeline._cli_contact",
     "pipeline._cli_calibration",
+    "pipeline._cli_fe",
     "pipeline.ct._cli",
 )
 

@@ -9,15 +9,17 @@ parameters stop moving.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from mechanics.calibration import CalibrationResult, CalibrationTest, calibrate, decimate
+from mechanics.calibration import CalibrationResult, CalibrationTest, Objective, decimate
+from mechanics.calibration._strategy import local_fit
+from mechanics.calibration._trust import covariance, per_test_metrics, propagate
 from mechanics.fe._errors import SpecimenError
 from mechanics.fe._mesh import specimen_mesh
 from mechanics.fe._specimen import Platens, SpecimenOptions, simulate_specimen
@@ -26,6 +28,7 @@ __all__ = [
     "CorrectedCalibration",
     "CorrectionOptions",
     "fe_corrected_calibration",
+    "recalibrate",
     "response_ratio",
 ]
 
@@ -52,6 +55,8 @@ class CorrectionOptions:
     ratio_floor : float, default 0.01
         Where the FE stress is below this fraction of its largest value (the toe, points
         near zero stress) the ratio is not defined well and is taken as 1.
+    max_nfev : int, default 500
+        Evaluation cap of each recalibration (a local fit from the previous optimum).
     specimen : SpecimenOptions, optional
         Bulk modulus and Newton settings of the FE model.
     """
@@ -64,6 +69,7 @@ class CorrectionOptions:
     rtol: float = 0.01
     max_iterations: int = 4
     ratio_floor: float = 0.01
+    max_nfev: int = 500
     specimen: SpecimenOptions | None = None
 
     def __post_init__(self) -> None:
@@ -90,7 +96,8 @@ class CorrectedCalibration:
     Attributes
     ----------
     initial : CalibrationResult
-        The calibration on the measured data (the homogeneous assumption).
+        The calibration on the measured data (the homogeneous assumption), polished by
+        :func:`recalibrate` from the optimum it was given (iteration 0).
     final : CalibrationResult
         The calibration on the data of the last correction.
     history : pandas.DataFrame
@@ -222,11 +229,73 @@ def response_ratio(
     return out
 
 
+def recalibrate(
+    previous: CalibrationResult, tests: Sequence[CalibrationTest], max_nfev: int = 2000
+) -> CalibrationResult:
+    """Calibration on new data from a previous optimum: one local fit, its standard errors.
+
+    The problem of ``previous`` (parameter space, bounds, internal-variable start, local
+    tolerance) on ``tests``, fitted by the trust-region least squares of
+    :func:`mechanics.calibrate`'s refinement from ``previous``'s optimum, with the
+    covariance, propagated standard errors and per-test metrics computed as
+    :func:`mechanics.calibrate` computes them. On data close to the previous ones this is
+    the same optimum a multi-start would refine, without the starts that may jump between
+    the near-equivalent optima of poorly identified parameters.
+    """
+    space = previous.space
+    elastic = previous.settings.get("initial_internal_stress", "zero") == "elastic"
+    objective = Objective(list(tests), space, elastic)
+    x0 = np.array([previous.free_vector[name] for name in space.free_names])
+    fit = local_fit(
+        objective,
+        x0,
+        start=-1,
+        max_nfev=int(max_nfev),
+        tolerance=float(previous.settings.get("tolerance", 1e-8)),
+        project=False,
+        expressions=True,
+    )
+    cov_free, _, _, _ = covariance(objective, fit.x)
+    names, _, cov = propagate(space, fit.x, cov_free)
+    stderr = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    n_model = len(space.model_names)
+    std = stderr[:n_model]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov[:n_model, :n_model] / np.outer(std, std)
+    corr = np.clip(np.nan_to_num(corr, nan=0.0), -1.0, 1.0)
+    np.fill_diagonal(corr, 1.0)
+    params, offset = space.unpack(fit.x)
+    return dataclasses.replace(
+        previous,
+        parameters=params,
+        strain_offset=offset,
+        rmse=float(np.sqrt(fit.mse)),
+        stderr=dict(zip(names, map(float, stderr), strict=True)),
+        correlation=pd.DataFrame(corr, index=space.model_names, columns=space.model_names),
+        per_test=per_test_metrics(objective, fit.x),
+        starts=pd.DataFrame(
+            [
+                {
+                    "start": -1,
+                    "stage": "refine",
+                    "rmse_MPa": float(np.sqrt(fit.mse)),
+                    "nfev": fit.nfev,
+                    "success": fit.success,
+                    "in_best_basin": True,
+                }
+            ]
+        ),  # fmt: skip
+        warnings=(),
+        n_evaluations=int(fit.nfev) + 2 * space.size + 1,
+        free_vector=dict(zip(space.free_names, map(float, fit.x), strict=True)),
+        wall_time_s=math.nan,
+    )
+
+
 def fe_corrected_calibration(
     tests: Sequence[CalibrationTest],
     geometry: Mapping[str, tuple[float, float]],
     initial: CalibrationResult,
-    calibrate_options: Mapping[str, Any],
     *,
     options: CorrectionOptions | None = None,
     progress: bool = False,
@@ -241,9 +310,7 @@ def fe_corrected_calibration(
     geometry : mapping of test name to (height_mm, diameter_mm)
         Specimen of each test.
     initial : CalibrationResult
-        ``mechanics.calibrate(tests, **calibrate_options)``: the uncorrected calibration.
-    calibrate_options : mapping
-        Keyword arguments of :func:`mechanics.calibrate`, the same for every iteration.
+        ``mechanics.calibrate(tests, ...)``: the uncorrected calibration.
     options : CorrectionOptions, optional
     progress : bool, default False
         Progress bars of the FE runs.
@@ -268,15 +335,18 @@ def fe_corrected_calibration(
     for every fitted parameter :math:`i` (``strain_offset`` included), or after
     ``options.max_iterations`` recalibrations (not converged). At the fixed point the FE
     model with :math:`\mathbf v` reproduces the measured curve as well as the homogeneous
-    model reproduces the corrected one. :func:`mechanics.calibrate` has no warm start, so
-    every recalibration runs its full multi-start with the same seed and budgets.
+    model reproduces the corrected one. Each recalibration starts from the previous
+    optimum (:func:`recalibrate`): a multi-start would jump between the near-equivalent
+    optima of poorly identified parameters and never meet a 1 % rule.
     """
     options = CorrectionOptions() if options is None else options
     missing = [t.name for t in tests if t.name not in geometry]
     if missing:
         raise SpecimenError(f"geometry: expected height and diameter of tests {missing}")
     rows = []
-    previous, result = None, initial
+    # iteration 0: the calibration polished on the measured data by the same local fit as
+    # every recalibration, so that the changes measure the correction, not the optimiser
+    previous, result = None, recalibrate(initial, tests, options.max_nfev)
     ratios: dict[str, np.ndarray] = {}
     converged = False
     for k in range(options.max_iterations + 1):
@@ -296,6 +366,8 @@ def fe_corrected_calibration(
                     "rmse_MPa": result.rmse,
                 }
             )
+        if k == 0:
+            polished = result
         if on_iteration is not None:
             on_iteration(k, result)
         if previous is not None and all(
@@ -323,9 +395,9 @@ def fe_corrected_calibration(
                 )
             )
         previous = values
-        result = calibrate(corrected, **calibrate_options)
+        result = recalibrate(result, corrected, options.max_nfev)
     return CorrectedCalibration(
-        initial=initial,
+        initial=polished,
         final=result,
         history=pd.DataFrame(rows),
         converged=converged,
