@@ -42,29 +42,48 @@ class MaterialAdapter:
         self.umat = fem.Material(self._stress, self._elasticity, nstatevars=material.n_state)
         self.n_updates = 0
         self.update_seconds = 0.0
+        #: Whether the material takes switch decisions that a solver can freeze
+        #: (``update(..., reversal=...)`` and ``reversals(state, new_state)``).
+        self.switching = hasattr(material, "reversals")
+        #: Reversal decisions imposed on the points (Eq. 5.34), or None to decide from F.
+        self.reversal = None
         self._key = None
         self._value = None
 
     def _evaluate(self, F: np.ndarray, statevars: np.ndarray):
         key = self._key
         if not (
-            key is not None and np.array_equal(key[0], F) and np.array_equal(key[1], statevars)
+            key is not None
+            and np.array_equal(key[0], F)
+            and np.array_equal(key[1], statevars)
+            and key[2] is self.reversal
         ):
             start = time.perf_counter()
             shape = F.shape[2:]
+            frozen = {} if self.reversal is None else {"reversal": self.reversal}
             P, dPdF, new_state = self.material.update(
                 np.ascontiguousarray(F.reshape(3, 3, -1).transpose(2, 0, 1)),
                 np.ascontiguousarray(statevars.reshape(statevars.shape[0], -1).T),
+                **frozen,
             )
             self._value = (
                 np.ascontiguousarray(P.transpose(1, 2, 0)).reshape(3, 3, *shape),
                 np.ascontiguousarray(dPdF.transpose(1, 2, 3, 4, 0)).reshape(3, 3, 3, 3, *shape),
                 np.ascontiguousarray(new_state.T).reshape(statevars.shape),
             )
-            self._key = (F.copy(), statevars.copy())
+            self._key = (F.copy(), statevars.copy(), self.reversal)
             self.n_updates += 1
             self.update_seconds += time.perf_counter() - start
         return self._value
+
+    def reversals(self, F: np.ndarray, statevars: np.ndarray) -> np.ndarray:
+        """The reversal decisions of Eq. 5.34 that the material takes freely at ``F``
+        (shape ``(3, 3, q, c)``) from ``statevars``, one int8 per point."""
+        state = np.ascontiguousarray(statevars.reshape(statevars.shape[0], -1).T)
+        _, _, new_state = self.material.update(
+            np.ascontiguousarray(F.reshape(3, 3, -1).transpose(2, 0, 1)), state, tangent=False
+        )
+        return self.material.reversals(state, new_state)
 
     def _stress(self, x):
         P, _, new_state = self._evaluate(x[0], x[-1])

@@ -20,6 +20,7 @@ from mechanics.fe._adapter import MaterialAdapter
 from mechanics.fe._errors import IncrementError, SpecimenError
 from mechanics.fe._fields import FIELD_ATTRS, point_fields
 from mechanics.fe._mesh import SpecimenMesh, specimen_mesh
+from mechanics.material import MaterialError
 
 __all__ = [
     "Platens",
@@ -33,6 +34,10 @@ __all__ = [
 Platens = Literal["frictionless", "bonded"]
 
 _BULK_FACTOR = 1000.0
+#: Solves of one increment with updated reversal decisions before conflicts are accepted.
+REVERSAL_PASSES = 4
+#: Halvings of an increment that does not converge before it is declared failed.
+MAX_CUTBACKS = 4
 
 
 @dataclass(frozen=True)
@@ -109,7 +114,8 @@ class SpecimenResult:
     ----------
     curve : xarray.Dataset
         Nominal curve on dimension ``step``: ``strain_1``, ``stress_MPa``, ``force_N``,
-        ``displacement_mm`` (compression positive) and ``newton_iterations``.
+        ``displacement_mm`` (compression positive), ``newton_iterations`` (all passes)
+        and ``reversal_conflicts``.
     fields : xarray.Dataset
         Fields at the turning points of the path (dimension ``turning_point``) per cell
         (volume-weighted average of the quadrature points): see
@@ -242,36 +248,65 @@ class _Model:
         self._step = 0.0
 
     def solve(self, displacement: float, tolerance: float, max_iterations: int, monitor):
-        """Drive the platen to ``displacement`` (mm, downward) and return the force (N).
+        r"""Drive the platen to ``displacement`` (mm, downward) and return the force (N).
 
         Newton starts from the secant predictor: the last converged increment of the
-        displacements, scaled to this increment of the platen displacement.
+        displacements, scaled to this increment of the platen displacement. The reversal
+        decisions of Eq. 5.34 (a switch per point, which makes the residual discontinuous
+        where :math:`\phi` is nearly stationary) are frozen during the iterations: taken
+        at the predictor, then, after convergence, compared with the decisions at the
+        solution; where they differ the increment is solved again from the same start with
+        the new decisions (at most ``REVERSAL_PASSES`` times). Points still in conflict then
+        keep the decision of the last pass; their number is returned.
         """
         u = self.field[0].values.copy()
+        predictor = u
         if self._step != 0.0:
-            self.field[0].values = u + (displacement - self._displacement) / self._step * (
-                u - self._previous
-            )
+            predictor = u + (displacement - self._displacement) / self._step * (u - self._previous)
         self.boundaries["platen"].update(-displacement)
         dof0, dof1 = fem.dof.partition(self.field, self.boundaries)
-        ext0 = fem.dof.apply(self.field, self.boundaries, dof0)
-        result = fem.newtonraphson(
-            items=[self.solid],
-            x0=self.field,
-            dof0=dof0,
-            dof1=dof1,
-            ext0=ext0,
-            tol=tolerance,
-            maxiter=max_iterations,
-            verbose=0,
-            plugins=[monitor],
-        )
-        self.field.link(result.x)
+        start = self.solid.checkpoint()
+        statevars = start["results.statevars"]
+        self.field[0].values = predictor.copy()
+        self.adapter.reversal = None
+        decisions = None
+        if self.adapter.switching:
+            decisions = self.adapter.reversals(self.field.extract()[0], statevars)
+        try:
+            for attempt in range(REVERSAL_PASSES):
+                if attempt:
+                    self.solid.restore(start)
+                self.adapter.reversal = decisions
+                self.field[0].values = predictor.copy()
+                ext0 = fem.dof.apply(self.field, self.boundaries, dof0)
+                result = fem.newtonraphson(
+                    items=[self.solid],
+                    x0=self.field,
+                    dof0=dof0,
+                    dof1=dof1,
+                    ext0=ext0,
+                    tol=tolerance,
+                    maxiter=max_iterations,
+                    verbose=0,
+                    plugins=[monitor],
+                )
+                self.field.link(result.x)
+                conflicts = 0
+                if decisions is None:
+                    break
+                free = self.adapter.reversals(self.field.extract()[0], statevars)
+                conflicts = int(np.count_nonzero(free != decisions))
+                if conflicts == 0:
+                    break
+                decisions = free
+        except (fem.NewtonConvergenceError, MaterialError):
+            self.solid.restore(start)  # back to the converged start of the increment
+            raise
         self._previous = u
         self._step = displacement - self._displacement
         self._displacement = displacement
         # the internal force at the platen dofs is the reaction, downward in compression
-        return -float(result.fun.reshape(-1, 2)[self.top, 0].sum())
+        return -float(result.fun.reshape(-1, 2)[self.top, 0].sum()), conflicts
 
     def snapshot(self, material) -> dict:
         """Fields at the quadrature points of the converged state."""
@@ -288,6 +323,24 @@ class _Model:
         )
         values["displacement"] = self.field[0].values.copy()
         return values
+
+
+def _advance(model: _Model, displacement: float, options, monitor, depth: int):
+    """Solve the increment to ``displacement``; on failure, in two halves (recursively, at
+    most ``MAX_CUTBACKS`` levels). Returns the force, the reversal conflicts and the
+    number of extra sub-increments."""
+    try:
+        force, conflicts = model.solve(
+            displacement, options.tolerance, options.max_iterations, monitor
+        )
+        return force, conflicts, 0
+    except (fem.NewtonConvergenceError, MaterialError):
+        if depth == MAX_CUTBACKS:
+            raise
+    middle = 0.5 * (model._displacement + displacement)
+    _, first, extra_first = _advance(model, middle, options, monitor, depth + 1)
+    force, second, extra_second = _advance(model, displacement, options, monitor, depth + 1)
+    return force, first + second, 1 + extra_first + extra_second
 
 
 def simulate_specimen(
@@ -399,6 +452,8 @@ def simulate_specimen(
     turning = turning_points(strain)
     force = np.empty(strain.size)
     iterations = np.empty(strain.size, dtype=np.int64)
+    conflicts = np.empty(strain.size, dtype=np.int64)
+    cutbacks = np.empty(strain.size, dtype=np.int64)
     snapshots = []
     turning_set = set(turning.tolist())
     start = time.perf_counter()
@@ -407,15 +462,16 @@ def simulate_specimen(
         for n, eps in enumerate(strain):
             monitor = _Monitor()
             try:
-                force[n] = model.solve(
-                    0.5 * eps * height_mm, options.tolerance, options.max_iterations, monitor
+                force[n], conflicts[n], cutbacks[n] = _advance(
+                    model, 0.5 * eps * height_mm, options, monitor, 0
                 )
-            except fem.NewtonConvergenceError as error:
+            except (fem.NewtonConvergenceError, MaterialError) as error:
                 previous = strain[n - 1] if n else 0.0
                 raise IncrementError(
                     f"increment {n} of {strain.size} (nominal strain {previous:.6g} -> "
                     f"{eps:.6g}, {platens} platens) did not converge in "
-                    f"{options.max_iterations} Newton iterations: relative residual norm "
+                    f"{options.max_iterations} Newton iterations after {MAX_CUTBACKS} halvings: "
+                    f"relative residual norm "
                     f"{monitor.fnorm:.3g} (tolerance {options.tolerance:.3g}); use a smaller "
                     f"strain step (e.g. half of {abs(eps - previous):.3g})",
                     increment=n,
@@ -450,7 +506,12 @@ def simulate_specimen(
         "felupe_version": fem.__version__,
         "Conventions": "CF-1.8",
     }
-    curve = _curve(strain, force, iterations, height_mm, area, attrs)
+    curve = _curve(strain, force, iterations, conflicts, height_mm, area, attrs)
+    curve["cutbacks"] = (
+        "step",
+        cutbacks,
+        {"units": "1", "long_name": "extra sub-increments of the increment (halvings)"},
+    )
     quadrature = _quadrature(model, strain, turning, snapshots, attrs)
     fields = _cell_fields(model, mesh, quadrature, snapshots, attrs)
     result = SpecimenResult(curve, fields, quadrature, mesh, statistics)
@@ -459,7 +520,7 @@ def simulate_specimen(
     return result
 
 
-def _curve(strain, force, iterations, height_mm, area, attrs) -> xr.Dataset:
+def _curve(strain, force, iterations, conflicts, height_mm, area, attrs) -> xr.Dataset:
     return xr.Dataset(
         {
             "strain_1": (
@@ -482,6 +543,15 @@ def _curve(strain, force, iterations, height_mm, area, attrs) -> xr.Dataset:
                 "step",
                 iterations,
                 {"units": "1", "long_name": "Newton iterations of the increment"},
+            ),
+            "reversal_conflicts": (
+                "step",
+                conflicts,
+                {
+                    "units": "1",
+                    "long_name": "quadrature points whose reversal decision (Eq. 5.34) "
+                    "disagreed with the solution after the last pass",
+                },
             ),
         },
         coords={

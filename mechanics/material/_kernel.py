@@ -137,10 +137,15 @@ def _update_point(
     damage,
     kappa,
     isochoric_phi,
+    forced,
     w,
     w2,
 ):
-    """One point, one step; returns 0, or 1 when det F <= 0 (outputs NaN)."""
+    """One point, one step; returns 0, or 1 when det F <= 0 (outputs NaN).
+
+    ``forced``: -1 decides the reversal of Eq. 5.34 from F; 0 or 1 impose no reversal or a
+    reversal at this step.
+    """
     (C, Cb, dCb, Q, cv, lc, fv, f1, f2, tw, A, X, Y, Ye, Sh, St, g, M, T, v6b) = w
     N = bmu.shape[0]
 
@@ -185,10 +190,19 @@ def _update_point(
     if dC > 0.0:
         dphi = phi - s_in[6]
         sign = 1.0 if dphi > 0.0 else (-1.0 if dphi < 0.0 else 0.0)
-        if sign * last_sign < 0.0:
+        if forced < 0:
+            reverse = sign * last_sign < 0.0
+            new_sign = sign if sign != 0.0 else last_sign
+        elif forced == 1:
+            # A reversal imposed by the caller (a frozen decision of an FE iteration).
+            reverse = last_sign != 0.0
+            new_sign = -last_sign if reverse else sign
+        else:
+            reverse = False
+            new_sign = last_sign if last_sign != 0.0 else sign
+        if reverse:
             z_ref = z
-        if sign != 0.0:
-            last_sign = sign
+        last_sign = new_sign
         f_inf = c_ / (s_ - (s_ - 1.0) * math.exp(-beta_s * z_ref))
         kE = (f_inf - 1.0) * math.exp(-beta_c * (z - z_ref))
         half_beta = 0.5 * beta_c
@@ -578,8 +592,7 @@ def _tangent_work():
     )
 
 
-@njit(parallel=True, **_JIT)
-def update_points(
+def _update_points(
     F,
     state,
     P,
@@ -602,6 +615,7 @@ def update_points(
     damage,
     kappa,
     isochoric_phi,
+    reversal,
 ):
     r"""Advance every point by one step (thesis Ch. 5.3), in place.
 
@@ -631,6 +645,9 @@ def update_points(
     isochoric_phi : bool
         Deformation measure of the damage (Eqs 5.13-5.15, 5.34): :math:`|\bar{\mathbf C}|`
         or :math:`|\mathbf C|`.
+    reversal : (n,) or (0,) int8 ndarray
+        Per point, -1 to decide the reversal of Eq. 5.34 from F, 0 or 1 to impose none or
+        one; empty: decide everywhere.
 
     Returns
     -------
@@ -648,10 +665,11 @@ def update_points(
         sp = np.empty(state.shape[1])
         for q in range(chunk * _CHUNK, min(n, (chunk + 1) * _CHUNK)):
             numeric = tangent and literal
+            forced = reversal[q] if reversal.shape[0] else -1
             bad[chunk] += _update_point(
                 F[q], state[q], new_state[q], P[q], dPdF[q], tangent and not literal, literal,
                 mu_e, beta_e, bmu, bbeta, inv_mu, inv_2gamma,
-                c_, s_, beta_c, beta_s, m, p, damage, kappa, isochoric_phi, w, w2,
+                c_, s_, beta_c, beta_s, m, p, damage, kappa, isochoric_phi, forced, w, w2,
             )  # fmt: skip
             if numeric:
                 # Central differences of the stress update: the literal form's consistent
@@ -669,7 +687,7 @@ def update_points(
                             _update_point(
                                 Fp, state[q], sp, Pp, dPdF[q], False, True,
                                 mu_e, beta_e, bmu, bbeta, inv_mu, inv_2gamma,
-                                c_, s_, beta_c, beta_s, m, p, damage, kappa, isochoric_phi, w, w2,
+                                c_, s_, beta_c, beta_s, m, p, damage, kappa, isochoric_phi, forced, w, w2,
                             )  # fmt: skip
                             for i in range(3):
                                 for Jx in range(3):
@@ -680,3 +698,11 @@ def update_points(
                                             dPdF[q, i, Jx, k, L] - Pp[i, Jx]
                                         ) / (2.0 * step)
     return bad.sum()
+
+
+update_points = njit(parallel=True, **_JIT)(_update_points)
+# Small batches (a finite-element iteration) run on the calling thread: a parallel region
+# costs a thread wake-up per call, and waits for a descheduled thread on a loaded machine.
+update_points_serial = njit(**_JIT)(_update_points)
+#: Points from which :func:`update_points` runs in parallel.
+PARALLEL_POINTS = 20_000

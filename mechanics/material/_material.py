@@ -233,7 +233,12 @@ class EndochronicDamage:
         return F, state
 
     def update(
-        self, F: ArrayLike, state: ArrayLike, *, tangent: bool = True
+        self,
+        F: ArrayLike,
+        state: ArrayLike,
+        *,
+        tangent: bool = True,
+        reversal: ArrayLike | None = None,
     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
         r"""Stress, tangent and state after one step to the deformation gradient ``F``.
 
@@ -246,6 +251,14 @@ class EndochronicDamage:
             not modified.
         tangent : bool, default True
             Also return the tangent (``None`` otherwise: a stress-only update is cheaper).
+        reversal : (n,) array_like of int, optional
+            Per point, 1 or 0 to impose a reversal of the deformation measure at this step
+            or none (Eq. 5.34), -1 to decide it from ``F`` (the default everywhere). The
+            reversal rule is a switch: decided afresh at every trial F, a point whose
+            :math:`\phi` is nearly stationary can flip between iterations of a
+            finite-element Newton solve and the stress jumps with the scale function
+            (Eq. 5.27). A solver freezes the decisions within an increment and checks them
+            afterwards with :meth:`reversals`.
 
         Returns
         -------
@@ -264,18 +277,38 @@ class EndochronicDamage:
         """
         F, state = self._check(F, state)
         n = F.shape[0]
+        if reversal is None:
+            forced = np.empty(0, dtype=np.int8)
+        else:
+            forced = np.ascontiguousarray(reversal, dtype=np.int8)
+            if forced.shape != (n,) or not np.all(np.isin(forced, (-1, 0, 1))):
+                raise MaterialError(
+                    f"reversal: expected {n} values in -1, 0, 1, got shape {forced.shape}"
+                )
         P = np.empty((n, 3, 3))
         dPdF = np.empty((n, 3, 3, 3, 3) if tangent else (n, 0, 0, 0, 0))
         new_state = np.empty_like(state)
-        bad = _kernel.update_points(
-            F, state, P, dPdF, new_state, tangent, self.form == "literal", *self._arguments
+        kernel = (
+            _kernel.update_points if n >= _kernel.PARALLEL_POINTS else _kernel.update_points_serial
         )
+        bad = kernel(
+            F, state, P, dPdF, new_state, tangent, self.form == "literal", *self._arguments,
+            forced,
+        )  # fmt: skip
         if bad:
             raise MaterialError(
                 f"F: det F <= 0 at {bad} of {n} points (an inverted element); "
                 f"try a smaller increment"
             )
         return P, (dPdF if tangent else None), new_state
+
+    @staticmethod
+    def reversals(state: ArrayLike, new_state: ArrayLike) -> np.ndarray:
+        """1 where the step from ``state`` to ``new_state`` reversed the deformation
+        measure (Eq. 5.34), else 0: the ``reversal`` argument that reproduces it."""
+        old = np.asarray(state)[:, 10]
+        new = np.asarray(new_state)[:, 10]
+        return (old * new < 0.0).astype(np.int8)
 
     def state_variables(self, state: ArrayLike) -> dict[str, np.ndarray]:
         r"""Named internal variables of each point.

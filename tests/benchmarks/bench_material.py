@@ -7,7 +7,10 @@ one thread (best of several repeats), against the plain NumPy implementation of 
 update (``mechanics.material._numpy.update_numpy``) in the same run, and prints the rate in
 point-updates per second, the ratio, and the agreement of the two. Target: >= 1e6
 point-updates per second on one core, tangent included. Also times the stress-only update
-and the literal form (whose tangent is by central differences, 19 stress evaluations).
+and the literal form (whose tangent is by central differences, 19 stress evaluations),
+reports CPU time beside wall time (the machine may be shared), and prints what the Table
+6.1 presets predict under the literal form against the thesis-consistent one (the table of
+``docs/material-3d.md``).
 
 Usage: ``.venv/bin/python tests/benchmarks/bench_material.py [--points N] [--repeats K]``
 """
@@ -28,19 +31,52 @@ except ModuleNotFoundError:  # run as a script from a source checkout
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
     import mechanics
 
-from mechanics.material import EndochronicDamage
+from mechanics.material import EndochronicDamage, literal_uniaxial
 from mechanics.material._numpy import update_numpy
+from pipeline.cyclic import reduce_cycles
 
 TARGET_RATE = 1e6
+# The Table 6.1 test programme: 20 cycles between these levels (Ch. 4.3), monotonic to 30 %.
+LEVELS = {"85-00": (0.09, 0.05), "85-15": (0.16, 0.08), "85-30": (0.09, 0.06)}
+LEVELS["85-15-ch5"] = LEVELS["85-15"]
 
 
-def best_time(function, repeats: int) -> float:
+def best_time(function, repeats: int, clock=time.perf_counter) -> float:
     times = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         function()
-        times.append(time.perf_counter() - start)
+        times.append(clock() - start)
     return min(times)
+
+
+def literal_table() -> None:
+    """Per-cycle metrics of the presets under both forms (uniaxial reductions)."""
+    print("  Table 6.1 presets, thesis-consistent (= simulate_uniaxial) vs literal form:")
+    print(
+        "  | preset | form | peak 1 (MPa) | valley 1 (MPa) | E_1 (MPa) | E_20 (MPa) "
+        "| peak 20 / peak 1 | W_1 (MJ/m3) | monotonic max (MPa) at strain |"
+    )
+    print("  |---|---|---|---|---|---|---|---|---|")
+    for name, (high, low) in LEVELS.items():
+        params = mechanics.presets.load(name)
+        strain = mechanics.cyclic_path(high, low, 20)
+        monotonic = mechanics.strain_path([0.30])
+        for form, model in (
+            ("thesis-consistent", mechanics.simulate_uniaxial),
+            ("literal", literal_uniaxial),
+        ):
+            cycles = reduce_cycles(strain, model(params, strain), high, low)
+            first, last = cycles.iloc[0], cycles.iloc[-1]
+            stress = model(params, monotonic)
+            k = int(np.argmax(stress))
+            print(
+                f"  | {name} | {form} | {first.peak_stress_MPa:.3f} "
+                f"| {first.valley_stress_MPa:.3f} | {first.apparent_stiffness_MPa:.2f} "
+                f"| {last.apparent_stiffness_MPa:.2f} "
+                f"| {last.peak_stress_MPa / first.peak_stress_MPa:.3f} "
+                f"| {first.dissipated_energy_MJ_m3:.4f} | {stress[k]:.3f} at {monotonic[k]:.3f} |"
+            )
 
 
 def states_along_a_path(material: EndochronicDamage, n: int, seed: int = 0):
@@ -65,6 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     material.update(F[:10], state[:10])  # compile (or load from the cache)
 
     numba_s = best_time(lambda: material.update(F, state), args.repeats)
+    numba_cpu = best_time(lambda: material.update(F, state), args.repeats, time.process_time)
     stress_s = best_time(lambda: material.update(F, state, tangent=False), args.repeats)
     n_numpy = min(args.points, 20_000)
     start = time.perf_counter()
@@ -86,6 +123,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  points                        {args.points}  ({damaged} of {n_numpy} damaged)")
     print(f"  numba, stress + tangent       {numba_s * 1e3:9.1f} ms  {rate / 1e6:6.2f} M/s")
     print(
+        f"  ... in CPU time               {numba_cpu * 1e3:9.1f} ms  "
+        f"{args.points / numba_cpu / 1e6:6.2f} M/s"
+    )
+    print(
         f"  numba, stress only            {stress_s * 1e3:9.1f} ms  "
         f"{args.points / stress_s / 1e6:6.2f} M/s"
     )
@@ -103,6 +144,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  max |state numba - NumPy|     {np.abs(s_new - s_np).max():9.2e}")
     met = rate >= TARGET_RATE
     print(f"  target >= {TARGET_RATE:.0e} point-updates/s: {'met' if met else 'NOT met'}")
+    literal_table()
     return 0 if met else 1
 
 

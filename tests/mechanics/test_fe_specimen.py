@@ -188,15 +188,8 @@ def test_frictionless_equals_the_homogeneous_model_over_three_cycles():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    raises=fe.IncrementError,
-    reason="the homogeneous state of 85-15 is unstable on reloading towards phi_max "
-    "(damage Eq. 5.13 with p < 1 has an infinite slope there): a round-off perturbation "
-    "grows by ~1e3 per cycle and the frictionless run leaves the homogeneous branch in "
-    "cycle 5",
-)
 def test_frictionless_equals_the_homogeneous_model_over_twenty_cycles():
+    """Issue 21's criterion: the 85-15 20-cycle programme within 0.5 % of the peak stress."""
     strain = mechanics.cyclic_path(0.16, 0.08, 20, step=4e-3)
     result = fe.simulate_specimen(
         _real_material(),

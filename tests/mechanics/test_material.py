@@ -121,9 +121,7 @@ def test_objective_and_symmetric(form, seed):
 @pytest.mark.parametrize("name", ["85-00", "85-15", "85-30"])
 @pytest.mark.parametrize(("bulk", "measure"), [(None, "isochoric"), (0.0, "isochoric"),
                                                (None, "total")])  # fmt: skip
-def test_tangent_equals_central_differences_along_loading_and_after_reversal(
-    name, bulk, measure
-):
+def test_tangent_equals_central_differences_along_loading_and_after_reversal(name, bulk, measure):
     rng = np.random.default_rng(7)
     material = EndochronicDamage(presets.load(name), bulk_modulus=bulk, damage_measure=measure)
     Fs = random_path(rng, 6)
