@@ -687,7 +687,8 @@ def _update_points(
                             _update_point(
                                 Fp, state[q], sp, Pp, dPdF[q], False, True,
                                 mu_e, beta_e, bmu, bbeta, inv_mu, inv_2gamma,
-                                c_, s_, beta_c, beta_s, m, p, damage, kappa, isochoric_phi, forced, w, w2,
+                                c_, s_, beta_c, beta_s, m, p, damage, kappa, isochoric_phi,
+                                forced, w, w2,
                             )  # fmt: skip
                             for i in range(3):
                                 for Jx in range(3):
