@@ -2,11 +2,13 @@
 
 Finite-deformation Ogden elasticity, yield-surface-free endochronic plasticity with a
 fading-memory scale function, and discontinuous isotropic damage, integrated for
-uniaxial, incompressible, unconfined loading (Ch. 5.3–5.4.1). Published parameter sets
-are in :mod:`mechanics.presets`.
+uniaxial, incompressible, unconfined loading (Ch. 5.3–5.4.1) and, as a 3D finite-strain
+material, in :mod:`mechanics.material`; the finite-element model of the specimen test is
+:mod:`mechanics.fe` (imported on its own: it loads FElupe). Published parameter sets are
+in :mod:`mechanics.presets`.
 """
 
-from mechanics import calibration, presets, sensitivity
+from mechanics import calibration, material, presets, sensitivity
 from mechanics._functions import damage_variable, deformation_measure, scale_function
 from mechanics._parameters import EndochronicParameters
 from mechanics._paths import cyclic_path, strain_path
@@ -24,6 +26,7 @@ __all__ = [
     "cyclic_path",
     "damage_variable",
     "deformation_measure",
+    "material",
     "one_at_a_time",
     "presets",
     "scale_function",
