@@ -257,7 +257,8 @@ class _Model:
         at the predictor, then, after convergence, compared with the decisions at the
         solution; where they differ the increment is solved again from the same start with
         the new decisions (at most ``REVERSAL_PASSES`` times). Points still in conflict then
-        keep the decision of the last pass; their number is returned.
+        keep the decision of the last converged pass, also when a pass with the new
+        decisions does not converge; their number is returned.
         """
         u = self.field[0].values.copy()
         predictor = u
@@ -272,13 +273,14 @@ class _Model:
         decisions = None
         if self.adapter.switching:
             decisions = self.adapter.reversals(self.field.extract()[0], statevars)
-        try:
-            for attempt in range(REVERSAL_PASSES):
-                if attempt:
-                    self.solid.restore(start)
-                self.adapter.reversal = decisions
-                self.field[0].values = predictor.copy()
-                ext0 = fem.dof.apply(self.field, self.boundaries, dof0)
+        best = None  # the last converged pass: (checkpoint, force, decisions, conflicts)
+        for attempt in range(REVERSAL_PASSES):
+            if attempt:
+                self.solid.restore(start)
+            self.adapter.reversal = decisions
+            self.field[0].values = predictor.copy()
+            ext0 = fem.dof.apply(self.field, self.boundaries, dof0)
+            try:
                 result = fem.newtonraphson(
                     items=[self.solid],
                     x0=self.field,
@@ -290,23 +292,30 @@ class _Model:
                     verbose=0,
                     plugins=[monitor],
                 )
-                self.field.link(result.x)
-                conflicts = 0
-                if decisions is None:
-                    break
+            except (fem.NewtonConvergenceError, MaterialError):
+                if best is None:
+                    self.solid.restore(start)  # back to the converged start
+                    raise
+                # Where imposing the free decisions has no solution (a point that reverses
+                # only while it is not told to), keep the last converged pass.
+                self.solid.restore(best[0])
+                self.adapter.reversal = best[2]
+                break
+            self.field.link(result.x)
+            force = -float(result.fun.reshape(-1, 2)[self.top, 0].sum())
+            conflicts = 0
+            if decisions is not None:
                 free = self.adapter.reversals(self.field.extract()[0], statevars)
                 conflicts = int(np.count_nonzero(free != decisions))
-                if conflicts == 0:
-                    break
-                decisions = free
-        except (fem.NewtonConvergenceError, MaterialError):
-            self.solid.restore(start)  # back to the converged start of the increment
-            raise
+            best = (self.solid.checkpoint(), force, decisions, conflicts)
+            if conflicts == 0:
+                break
+            decisions = free
         self._previous = u
         self._step = displacement - self._displacement
         self._displacement = displacement
         # the internal force at the platen dofs is the reaction, downward in compression
-        return -float(result.fun.reshape(-1, 2)[self.top, 0].sum()), conflicts
+        return best[1], best[3]
 
     def snapshot(self, material) -> dict:
         """Fields at the quadrature points of the converged state."""

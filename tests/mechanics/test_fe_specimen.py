@@ -13,6 +13,7 @@ from scipy.optimize import brentq
 
 import mechanics
 from mechanics import fe
+from mechanics.material import EndochronicDamage
 
 H0, D0 = 27.0, 25.7
 A0 = math.pi * D0**2 / 4
@@ -166,8 +167,49 @@ def test_mesh_convergence_of_the_bonded_peak_force(stand_in):
 
 
 def _real_material():
-    material = pytest.importorskip("mechanics.material")
-    return material.EndochronicDamage(mechanics.presets.load("85-15"), bulk_modulus=0.0)
+    return EndochronicDamage(mechanics.presets.load("85-15"), bulk_modulus=0.0)
+
+
+@pytest.mark.slow
+def test_mesh_convergence_of_the_bonded_peak_force_of_85_15():
+    """Issue 21's criterion with the endochronic material: three meshes refined by 3, the
+    differences of the peak force shrink by at least 2x per refinement."""
+    strain = mechanics.strain_path([0.16], step=0.02)
+    peaks = []
+    for n in (4, 12, 36):
+        mesh = fe.specimen_mesh(H0, D0, n_radial=n, n_axial=n, grading=4.0)
+        result = fe.simulate_specimen(
+            _real_material(), strain, height_mm=H0, diameter_mm=D0, mesh=mesh, progress=False
+        )
+        peaks.append(result.curve["force_N"].max().item())
+    differences = np.abs(np.diff(peaks))
+    assert differences[0] >= 2.0 * differences[1]
+    assert differences[1] < 0.02 * peaks[-1]
+
+
+@pytest.mark.slow
+def test_bonded_85_15_runs_through_reversals_and_barrels():
+    """Two cycles with bonded platens: the increments converge through the reversals of
+    Eq. 5.34 (decisions frozen per increment), the specimen barrels and the nominal
+    stress exceeds the homogeneous one at the peak."""
+    strain = mechanics.cyclic_path(0.16, 0.08, 2, step=8e-3)
+    mesh = fe.specimen_mesh(H0, D0, n_radial=6, n_axial=6, grading=2.0)
+    result = fe.simulate_specimen(
+        _real_material(), strain, height_mm=H0, diameter_mm=D0, mesh=mesh, progress=False
+    )
+    stress = result.curve["stress_MPa"].values
+    peak = int(np.argmax(strain))
+    homogeneous = mechanics.simulate_uniaxial(mechanics.presets.load("85-15"), strain)
+    assert stress[peak] > homogeneous[peak]
+    fields = result.fields.isel(turning_point=0)
+    rim = fields["node_r_mm"].values == D0 / 2
+    z = fields["node_z_mm"].values
+    mid = fields["deformed_r_mm"].values[rim & (z == 0.0)][0]
+    top = fields["deformed_r_mm"].values[rim & (z == H0 / 2)][0]
+    assert mid > top
+    assert np.all(result.curve["reversal_conflicts"].values >= 0)
+    damage = fields["damage"].values
+    assert np.all((damage >= 0.0) & (damage < 1.0))
 
 
 @pytest.mark.slow
