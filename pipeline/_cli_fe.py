@@ -90,17 +90,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _fe_specimen(args: argparse.Namespace) -> int:
     from mechanics import cyclic_path
-    from mechanics.fe import CorrectionOptions, SpecimenError, SpecimenOptions
+    from mechanics.fe import CorrectionOptions, SpecimenError, SpecimenOptions, specimen_mesh
     from pipeline._cli_calibration import _load_result
-    from pipeline.fe import cyclic_programme, fe_settings, tessellation_geometry
+    from pipeline.fe import ct_grid, cyclic_programme, fe_settings, tessellation_geometry
 
     cfg = load_config(args.config)
     options = fe_settings(cfg)
     for flag, key in _OVERRIDES.items():
         if getattr(args, flag) is not None:
             options[key] = getattr(args, flag)
-    initial, result_path = _load_result(args.calibration)
     programme = cyclic_programme(cfg, args.formulation)
+    grid_geometry = tessellation_geometry(cfg, programme["specimen_id"], programme["diameter_mm"])
+    # settings and mesh first: bad ones fail before the calibration is read or anything runs
     try:
         specimen_options = SpecimenOptions(
             bulk_modulus=options["bulk_modulus"],
@@ -117,22 +118,35 @@ def _fe_specimen(args: argparse.Namespace) -> int:
             max_iterations=options["max_corrections"],
             specimen=specimen_options,
         )
-        strain = cyclic_path(
-            programme["strain_max"],
-            programme["strain_min"],
-            programme["n_cycles"],
-            step=options["strain_step"],
+        mesh = specimen_mesh(
+            programme["height_mm"],
+            programme["diameter_mm"],
+            n_radial=correction.n_radial,
+            n_axial=correction.n_axial,
+            grading=correction.grading,
         )
-        outputs = _simulate(cfg, args, initial, result_path, programme, strain, correction)
     except SpecimenError as error:
         raise InputError(f"fe: {error}", cfg.path) from None
-    grid_geometry = tessellation_geometry(cfg, programme["specimen_id"], programme["diameter_mm"])
+    initial, result_path = _load_result(args.calibration)
+    strain = cyclic_path(
+        programme["strain_max"],
+        programme["strain_min"],
+        programme["n_cycles"],
+        step=correction.strain_step,
+    )
+    try:
+        outputs = _simulate(cfg, args, initial, result_path, programme, strain, mesh, correction)
+        outputs["grid"] = ct_grid(outputs["specimen"], grid_geometry, programme["n_cycles"])
+    except SpecimenError as error:
+        raise InputError(f"fe: {error}", cfg.path) from None
+    sheets = [cfg.path, *(cfg.config[k] for k in ("specimens", "tests", "scans"))]
     record = provenance(
-        [result_path, *outputs["inputs"]],
+        [result_path, *sheets, *outputs["inputs"]],
         {"fe": options, "formulation": args.formulation, "programme": programme,
          "tessellation": grid_geometry},
     )  # fmt: skip
-    _write(Path(args.out_dir), outputs, record, programme, grid_geometry, correction)
+    outputs["grid"].attrs["tessellation_scale"] = grid_geometry["scale"]
+    _write(Path(args.out_dir), outputs, record, correction)
     bias = outputs["bias"]
     corrected = outputs["corrected"]
     print(
@@ -144,20 +158,13 @@ def _fe_specimen(args: argparse.Namespace) -> int:
     return 0
 
 
-def _simulate(cfg, args, initial, result_path, programme, strain, correction) -> dict:
+def _simulate(cfg, args, initial, result_path, programme, strain, mesh, correction) -> dict:
     """The FE and homogeneous runs, the bias table and the corrected calibration."""
-    from mechanics.fe import simulate_specimen, specimen_mesh
+    from mechanics.fe import simulate_specimen
     from mechanics.material import EndochronicDamage, homogeneous_uniaxial
     from pipeline.fe import bias_table, corrected_calibration
 
     height, diameter = programme["height_mm"], programme["diameter_mm"]
-    mesh = specimen_mesh(
-        height,
-        diameter,
-        n_radial=correction.n_radial,
-        n_axial=correction.n_axial,
-        grading=correction.grading,
-    )
     material = EndochronicDamage(initial.parameters, bulk_modulus=0.0)
     specimen = simulate_specimen(
         material,
@@ -192,8 +199,10 @@ def _simulate(cfg, args, initial, result_path, programme, strain, correction) ->
     }
 
 
-def _curves(outputs: dict, platens: str) -> xr.Dataset:
+def _curves(outputs: dict, correction) -> xr.Dataset:
+    """Homogeneous and FE nominal curves with the FE solver's counts per increment."""
     curve = outputs["specimen"].curve
+    platens = correction.platens
     return xr.Dataset(
         {
             "strain_1": curve["strain_1"],
@@ -212,24 +221,29 @@ def _curves(outputs: dict, platens: str) -> xr.Dataset:
             ),
             "force_N": curve["force_N"],
             "displacement_mm": curve["displacement_mm"],
+            "newton_iterations": curve["newton_iterations"],
+            "cutbacks": curve["cutbacks"],
+            "reversal_conflicts": curve["reversal_conflicts"],
         },
-        attrs={**curve.attrs, "title": "homogeneous and FE nominal curves of the test programme"},
+        attrs={
+            **curve.attrs,
+            "title": "homogeneous and FE nominal curves of the test programme",
+            "strain_step": correction.strain_step,
+            "grading": correction.grading,
+        },
     )
 
 
-def _write(out: Path, outputs, record, programme, grid_geometry, correction) -> None:
-    from pipeline.fe import ct_grid
-
+def _write(out: Path, outputs, record, correction) -> None:
     specimen = outputs["specimen"]
     corrected = outputs["corrected"]
     text = provenance_json(record)
+    settings = {"strain_step": correction.strain_step, "grading": correction.grading}
     tagged = dataclasses.replace(
         specimen,
-        curve=specimen.curve.assign_attrs(provenance=text),
-        fields=specimen.fields.assign_attrs(provenance=text),
+        curve=specimen.curve.assign_attrs(provenance=text, **settings),
+        fields=specimen.fields.assign_attrs(provenance=text, **settings),
     )
-    grid = ct_grid(specimen, grid_geometry, programme["n_cycles"])
-    grid.attrs["tessellation_scale"] = grid_geometry["scale"]
     summary = {
         "converged": corrected.converged,
         "n_iterations": corrected.n_iterations,
@@ -241,11 +255,11 @@ def _write(out: Path, outputs, record, programme, grid_geometry, correction) -> 
         "provenance": record,
     }
     with atomic_directory(out) as tmp:
-        write_netcdf_atomic(tmp / "curves.nc", _curves(outputs, correction.platens), record)
+        write_netcdf_atomic(tmp / "curves.nc", _curves(outputs, correction), record)
         tagged.write(netcdf_path=tmp / "fields.nc", vtu_dir=tmp / "vtu")
         write_csv_atomic(tmp / "bias.csv", outputs["bias"], record)
         write_csv_atomic(tmp / "corrected_parameters.csv", corrected.table(), record)
         write_csv_atomic(tmp / "correction_history.csv", corrected.history, record)
         write_json_atomic(tmp / "corrected_result.json", json.loads(corrected.final.to_json()))
         write_json_atomic(tmp / "correction.json", summary)
-        write_netcdf_atomic(tmp / "tessellation.nc", grid, record)
+        write_netcdf_atomic(tmp / "tessellation.nc", outputs["grid"], record)
