@@ -42,6 +42,7 @@ include: "pipeline/rules/tests.smk"
 include: "pipeline/rules/calibration.smk"
 include: "pipeline/rules/ct.smk"
 include: "pipeline/rules/contact.smk"
+include: "pipeline/rules/fe.smk"
 include: "pipeline/rules/report.smk"
 
 

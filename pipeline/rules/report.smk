@@ -8,6 +8,7 @@ rule report:
         packing=rules.packing_figures.output,
         calibration=rules.calibration.input,
         ct=rules.ct_all.input,
+        fe=rules.fe.input,
         curves=expand(f"{RESULTS}/tests/{{test}}/curve.nc", test=TESTS.index),
         sheets=CONFIG_FILES,
     output:
