@@ -17,6 +17,7 @@ from pipeline.io import atomic_directory, provenance, sha256, write_text_atomic
 from pipeline.report import _figures as figures
 from pipeline.report._calibration import calibration_context
 from pipeline.report._ct import ct_context
+from pipeline.report._fe import fe_context
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 
@@ -55,6 +56,7 @@ def build_report(cfg: WorkflowConfig, results: str | Path, out_dir: str | Path) 
         context["packing_figures"] = _figure_folder(results / "packing", tmp / "figures")
         context["calibration"] = calibration_context(results, tmp / "figures")
         context["ct"] = ct_context(cfg, results, tmp / "figures")
+        context["fe"] = fe_context(results, tmp / "figures")
         template = jinja2.Environment(
             loader=jinja2.FileSystemLoader(TEMPLATES), autoescape=True
         ).get_template("index.html")
