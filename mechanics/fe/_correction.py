@@ -18,8 +18,12 @@ import numpy as np
 import pandas as pd
 
 from mechanics.calibration import CalibrationResult, CalibrationTest, Objective, decimate
-from mechanics.calibration._strategy import local_fit
-from mechanics.calibration._trust import covariance, per_test_metrics, propagate
+from mechanics.calibration._trust import (
+    covariance,
+    finite_difference_jacobian,
+    per_test_metrics,
+    propagate,
+)
 from mechanics.fe._errors import SpecimenError
 from mechanics.fe._mesh import specimen_mesh
 from mechanics.fe._specimen import Platens, SpecimenOptions, simulate_specimen
@@ -28,7 +32,6 @@ __all__ = [
     "CorrectedCalibration",
     "CorrectionOptions",
     "fe_corrected_calibration",
-    "recalibrate",
     "response_ratio",
 ]
 
@@ -55,8 +58,9 @@ class CorrectionOptions:
     ratio_floor : float, default 0.01
         Where the FE stress is below this fraction of its largest value (the toe, points
         near zero stress) the ratio is not defined well and is taken as 1.
-    max_nfev : int, default 500
-        Evaluation cap of each recalibration (a local fit from the previous optimum).
+    truncation : float, default 1e-4
+        Singular values of the calibration's Jacobian below this fraction of the largest
+        are directions the data do not determine; the correction does not move them.
     specimen : SpecimenOptions, optional
         Bulk modulus and Newton settings of the FE model.
     """
@@ -69,7 +73,7 @@ class CorrectionOptions:
     rtol: float = 0.01
     max_iterations: int = 4
     ratio_floor: float = 0.01
-    max_nfev: int = 500
+    truncation: float = 1e-4
     specimen: SpecimenOptions | None = None
 
     def __post_init__(self) -> None:
@@ -82,6 +86,10 @@ class CorrectionOptions:
         if int(self.max_iterations) != self.max_iterations or self.max_iterations < 1:
             raise SpecimenError(
                 f"options.max_iterations: expected a positive integer, got {self.max_iterations!r}"
+            )
+        if not (math.isfinite(self.truncation) and 0.0 < self.truncation < 1.0):
+            raise SpecimenError(
+                f"options.truncation: expected a fraction in (0, 1), got {self.truncation!r}"
             )
         if not 0.0 <= self.ratio_floor < 1.0:
             raise SpecimenError(
@@ -96,8 +104,7 @@ class CorrectedCalibration:
     Attributes
     ----------
     initial : CalibrationResult
-        The calibration on the measured data (the homogeneous assumption), polished by
-        :func:`recalibrate` from the optimum it was given (iteration 0).
+        The calibration on the measured data (the homogeneous assumption; iteration 0).
     final : CalibrationResult
         The calibration on the data of the last correction.
     history : pandas.DataFrame
@@ -229,34 +236,17 @@ def response_ratio(
     return out
 
 
-def recalibrate(
-    previous: CalibrationResult, tests: Sequence[CalibrationTest], max_nfev: int = 2000
+def _result_at(
+    previous: CalibrationResult, tests: Sequence[CalibrationTest], x: np.ndarray
 ) -> CalibrationResult:
-    """Calibration on new data from a previous optimum: one local fit, its standard errors.
-
-    The problem of ``previous`` (parameter space, bounds, internal-variable start, local
-    tolerance) on ``tests``, fitted by the trust-region least squares of
-    :func:`mechanics.calibrate`'s refinement from ``previous``'s optimum, with the
-    covariance, propagated standard errors and per-test metrics computed as
-    :func:`mechanics.calibrate` computes them. On data close to the previous ones this is
-    the same optimum a multi-start would refine, without the starts that may jump between
-    the near-equivalent optima of poorly identified parameters.
-    """
+    """``previous`` moved to the free vector ``x`` on ``tests``: its parameters, residual,
+    covariance, propagated standard errors and per-test metrics, computed as
+    :func:`mechanics.calibrate` computes them at its optimum."""
     space = previous.space
     elastic = previous.settings.get("initial_internal_stress", "zero") == "elastic"
     objective = Objective(list(tests), space, elastic)
-    x0 = np.array([previous.free_vector[name] for name in space.free_names])
-    fit = local_fit(
-        objective,
-        x0,
-        start=-1,
-        max_nfev=int(max_nfev),
-        tolerance=float(previous.settings.get("tolerance", 1e-8)),
-        project=False,
-        expressions=True,
-    )
-    cov_free, _, _, _ = covariance(objective, fit.x)
-    names, _, cov = propagate(space, fit.x, cov_free)
+    cov_free, _, _, _ = covariance(objective, x)
+    names, _, cov = propagate(space, x, cov_free)
     stderr = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     n_model = len(space.model_names)
     std = stderr[:n_model]
@@ -264,32 +254,61 @@ def recalibrate(
         corr = cov[:n_model, :n_model] / np.outer(std, std)
     corr = np.clip(np.nan_to_num(corr, nan=0.0), -1.0, 1.0)
     np.fill_diagonal(corr, 1.0)
-    params, offset = space.unpack(fit.x)
+    params, offset = space.unpack(x)
+    mse = objective.mse(x)
     return dataclasses.replace(
         previous,
         parameters=params,
         strain_offset=offset,
-        rmse=float(np.sqrt(fit.mse)),
+        rmse=float(np.sqrt(mse)),
         stderr=dict(zip(names, map(float, stderr), strict=True)),
         correlation=pd.DataFrame(corr, index=space.model_names, columns=space.model_names),
-        per_test=per_test_metrics(objective, fit.x),
-        starts=pd.DataFrame(
-            [
-                {
-                    "start": -1,
-                    "stage": "refine",
-                    "rmse_MPa": float(np.sqrt(fit.mse)),
-                    "nfev": fit.nfev,
-                    "success": fit.success,
-                    "in_best_basin": True,
-                }
-            ]
-        ),  # fmt: skip
+        per_test=per_test_metrics(objective, x),
         warnings=(),
-        n_evaluations=int(fit.nfev) + 2 * space.size + 1,
-        free_vector=dict(zip(space.free_names, map(float, fit.x), strict=True)),
+        free_vector=dict(zip(space.free_names, map(float, x), strict=True)),
         wall_time_s=math.nan,
     )
+
+
+class _LinearResponse:
+    r"""Change of a least-squares optimum with its data, to first order.
+
+    At the optimum :math:`x_0` of :math:`\min_x \|r(x)\|^2`, :math:`r = \sqrt w\,
+    (\sigma(x) - T)` (Eq. 5.41), a change :math:`\Delta T` of the data moves the optimum by
+
+    .. math:: \Delta x = J^{+}\, \sqrt w\, \Delta T, \qquad J = \partial r/\partial x
+              = U S V^T, \quad J^{+} = V_k S_k^{-1} U_k^T,
+
+    the pseudo-inverse truncated to the singular values above ``truncation`` times the
+    largest. Directions the data do not determine (the strongly correlated parameters of
+    the endochronic branches and the scale function) do not move, so that the change
+    measures the correction and not a slide along a flat valley of the misfit, which a
+    new fit from the previous optimum shows for these parameters.
+    """
+
+    def __init__(self, initial: CalibrationResult, tests, truncation: float) -> None:
+        space = initial.space
+        elastic = initial.settings.get("initial_internal_stress", "zero") == "elastic"
+        self.objective = Objective(list(tests), space, elastic)
+        self.x0 = np.array([initial.free_vector[name] for name in space.free_names])
+        self.low, self.high = space.free_bounds()
+        jac = finite_difference_jacobian(self.objective.residual, self.x0, self.low, self.high)
+        u, singular, vt = np.linalg.svd(jac, full_matrices=False)
+        keep = singular > truncation * singular.max(initial=0.0)
+        self.rank = int(keep.sum())
+        self._u, self._s, self._vt = u[:, keep], singular[keep], vt[keep]
+
+    def optimum(self, corrected: Sequence[CalibrationTest]) -> np.ndarray:
+        """Free vector of the optimum on the ``corrected`` data (same tests, new stress)."""
+        weights = self.objective.sqrt_weights
+        delta = np.concatenate(
+            [
+                w * (new.stress - old.stress)
+                for w, new, old in zip(weights, corrected, self.objective.tests, strict=True)
+            ]
+        )
+        step = self._vt.T @ ((self._u.T @ delta) / self._s)
+        return np.clip(self.x0 + step, self.low, self.high)
 
 
 def fe_corrected_calibration(
@@ -330,23 +349,25 @@ def fe_corrected_calibration(
               \frac{\sigma_\mathrm{hom}(\varepsilon_n; \mathbf v_k)}
                    {\sigma_\mathrm{FE}(\varepsilon_n; \mathbf v_k)}
 
-    (:func:`response_ratio`) and calibrates :math:`\mathbf v_{k+1}` on :math:`T^{(k+1)}`
-    with Eq. 5.41. It stops when :math:`|v_{k+1,i} - v_{k,i}| < \mathrm{rtol}\,|v_{k,i}|`
-    for every fitted parameter :math:`i` (``strain_offset`` included), or after
-    ``options.max_iterations`` recalibrations (not converged). At the fixed point the FE
-    model with :math:`\mathbf v` reproduces the measured curve as well as the homogeneous
-    model reproduces the corrected one. Each recalibration starts from the previous
-    optimum (:func:`recalibrate`): a multi-start would jump between the near-equivalent
-    optima of poorly identified parameters and never meet a 1 % rule.
+    (:func:`response_ratio`) and finds :math:`\mathbf v_{k+1}`, the optimum of Eq. 5.41 on
+    :math:`T^{(k+1)}`, as the linear response of the uncorrected optimum to the change of
+    its data (:class:`_LinearResponse`: a truncated Gauss–Newton step from
+    :math:`\mathbf v_0`, which leaves the directions the data do not determine where they
+    are). It stops when :math:`|v_{k+1,i} - v_{k,i}| < \mathrm{rtol}\,|v_{k,i}|` for every
+    fitted parameter :math:`i` (``strain_offset`` included), or after
+    ``options.max_iterations`` corrections (not converged). At the fixed point the FE model
+    with :math:`\mathbf v` reproduces the measured curve as well as the homogeneous model
+    reproduces the corrected one. A new fit at every iteration (a multi-start, or a local
+    fit from the previous optimum) does not meet a 1 % rule: for the poorly identified
+    parameters it slides along a flat valley of the misfit by more than the correction.
     """
     options = CorrectionOptions() if options is None else options
     missing = [t.name for t in tests if t.name not in geometry]
     if missing:
         raise SpecimenError(f"geometry: expected height and diameter of tests {missing}")
     rows = []
-    # iteration 0: the calibration polished on the measured data by the same local fit as
-    # every recalibration, so that the changes measure the correction, not the optimiser
-    previous, result = None, recalibrate(initial, tests, options.max_nfev)
+    response = _LinearResponse(initial, tests, options.truncation)
+    previous, result = None, initial
     ratios: dict[str, np.ndarray] = {}
     converged = False
     for k in range(options.max_iterations + 1):
@@ -366,8 +387,6 @@ def fe_corrected_calibration(
                     "rmse_MPa": result.rmse,
                 }
             )
-        if k == 0:
-            polished = result
         if on_iteration is not None:
             on_iteration(k, result)
         if previous is not None and all(
@@ -395,9 +414,9 @@ def fe_corrected_calibration(
                 )
             )
         previous = values
-        result = recalibrate(result, corrected, options.max_nfev)
+        result = _result_at(initial, corrected, response.optimum(corrected))
     return CorrectedCalibration(
-        initial=polished,
+        initial=initial,
         final=result,
         history=pd.DataFrame(rows),
         converged=converged,
