@@ -5,7 +5,7 @@
 import re
 
 from pipeline import InputError
-from pipeline.workflow import compax
+from pipeline.workflow import COMPAX
 
 _FE_LISTED = (config.get("fe") or {}).get("formulations")
 FE_FORMULATIONS = CALIBRATED_FORMULATIONS if _FE_LISTED is None else list(_FE_LISTED)
@@ -53,12 +53,12 @@ rule fe_specimen:
     wildcard_constraints:
         formulation="|".join(map(re.escape, FE_FORMULATIONS)) or "$^",
     params:
-        config=workflow.configfiles[0],
-    run:
-        compax(["fe-specimen", "--config", params.config,
-                "--formulation", wildcards.formulation, "--results", RESULTS,
-                "--calibration", input.calibration, "--no-progress",
-                "--out-dir", Path(output.bias).parent], log[0])
+        args=lambda wc, input, output: ["fe-specimen", "--config", workflow.configfiles[0],
+                                        "--formulation", wc.formulation, "--results", RESULTS,
+                                        "--calibration", input.calibration, "--no-progress",
+                                        "--out-dir", Path(output.bias).parent],
+    shell:
+        COMPAX
 
 
 rule fe:

@@ -111,7 +111,8 @@ def _one_line(capsys) -> str:
 
 @pytest.mark.parametrize(
     ("text", "needle"),
-    [(None, "not found"), ("{not json", "invalid JSON"), ('{"a": 1}', "not a calibration")],
+    [(None, "No such file"), ("{not json", "cannot read a calibration result"),
+     ('{"a": 1}', "cannot read a calibration result")],
     ids=["missing", "malformed", "not-a-result"],
 )
 def test_bad_calibration_file(project, capsys, text, needle):
