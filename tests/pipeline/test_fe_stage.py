@@ -111,8 +111,11 @@ def _one_line(capsys) -> str:
 
 @pytest.mark.parametrize(
     ("text", "needle"),
-    [(None, "No such file"), ("{not json", "cannot read a calibration result"),
-     ('{"a": 1}', "cannot read a calibration result")],
+    [
+        (None, "No such file"),
+        ("{not json", "cannot read a calibration result"),
+        ('{"a": 1}', "cannot read a calibration result"),
+    ],
     ids=["missing", "malformed", "not-a-result"],
 )
 def test_bad_calibration_file(project, capsys, text, needle):
