@@ -53,6 +53,9 @@ def workdir(tmp_path_factory) -> Path:
     config["calibration"].update(  # a quick fit: this test checks wiring, not the optimum
         n_starts=2, max_nfev=150, refine_nfev=40, sensitivity={"sobol_samples": 4}
     )
+    # the cheapest FE stage: this test checks its wiring, not the bias of bonded platens
+    config["fe"].update(platens="frictionless", n_radial=4, n_axial=4, strain_step=0.008,
+                        max_corrections=1)  # fmt: skip
     (root / "config" / "config.yaml").write_text(yaml.safe_dump(config))
     done = _run([sys.executable, "-m", "pipeline.cli", "demo-data", "--quiet"], root)
     assert done.returncode == 0, done.stderr
@@ -85,9 +88,23 @@ def test_outputs_and_report(workdir):
         "Calibration of the endochronic-damage model",
         "Contact laws",
         "packing solver",
+        "FE model of the specimen test",
+        "frictionless platens",
     ):
         assert needle in html
-    for src in ("cyclic_85-15-05.png", "cycles_85-15-05.png", "monotonic_85-15.png"):
+    bias = pd.read_csv(results / "fe" / "85-15" / "bias.csv", comment="#")
+    assert list(bias["cycle"]) == [1, 2, 3]
+    assert (bias["peak_stress_MPa_difference_pct"].abs() < 0.5).all()  # frictionless
+    correction = json.loads((results / "fe" / "85-15" / "correction.json").read_text())
+    assert correction["platens"] == "frictionless" and correction["n_iterations"] >= 1
+    for src in (
+        "cyclic_85-15-05.png",
+        "cycles_85-15-05.png",
+        "monotonic_85-15.png",
+        "fe_shape_85-15.png",
+        "fe_fields_85-15.png",
+        "fe_grid_85-15.png",
+    ):
         assert (results / "report" / "figures" / src).stat().st_size > 10_000
 
 
@@ -156,4 +173,5 @@ def test_snakemake_report(workdir):
         names = archive.namelist()
     assert any(n.endswith("cycles.csv") for n in names)
     assert sum(n.endswith("/cycles.csv") for n in names) == 2  # cy and cy-aged
+    assert any(n.endswith("/bias.csv") for n in names)  # the FE stage
     assert any(n.endswith("/index.html") and "/raw/" in n for n in names)  # comparison report
