@@ -73,12 +73,12 @@ ct:                                  # micro-CT (Ch. 4.5-4.6)
 fe:                                  # FE model of the specimen test (issue 21); options: config/schema
   formulations: ["85-15"]            # the formulation with micro-CT scans; null: every calibrated one
   platens: bonded                    # held faces: the bias of the homogeneous assumption
-  n_radial: 4                        # coarsest meaningful mesh, 16 cells: 20 cycles in ~35 s
+  n_radial: 4                        # coarsest meaningful mesh (16 cells)
   n_axial: 4
   strain_step: 0.004                 # 821 increments for 20 cycles 0.16/0.08
   max_newton_iterations: 40          # the first unloading increments converge slowly (bonded)
-  max_corrections: 1                 # one correction (an FE run per fitted test + a refit), ~40 s;
-                                     # the 1 % fixed point takes more (reported as not converged)
+  max_corrections: 1                 # one correction (an FE run per fitted test + a refit): the
+                                     # rule takes ~75 s alone on 2 cores; the 1 % fixed point more
 
 synthetic:                           # `compax demo-data`: the bundled synthetic dataset
   out_dir: resources/demo
