@@ -246,6 +246,8 @@ def _write(out: Path, outputs, record, correction) -> None:
     )
     summary = {
         "converged": corrected.converged,
+        "reason": corrected.reason,
+        "max_deviation": correction.max_deviation,
         "n_iterations": corrected.n_iterations,
         "max_iterations": correction.max_iterations,
         "rtol": correction.rtol,

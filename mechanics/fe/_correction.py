@@ -24,7 +24,7 @@ from mechanics.calibration._trust import (
     per_test_metrics,
     propagate,
 )
-from mechanics.fe._errors import SpecimenError
+from mechanics.fe._errors import IncrementError, SpecimenError
 from mechanics.fe._mesh import specimen_mesh
 from mechanics.fe._specimen import Platens, SpecimenOptions, simulate_specimen
 
@@ -58,6 +58,10 @@ class CorrectionOptions:
     ratio_floor : float, default 0.01
         Where the FE stress is below this fraction of its largest value (the toe, points
         near zero stress) the ratio is not defined well and is taken as 1.
+    max_deviation : float, default 0.25
+        The correction stops, not converged, when the ratio departs from 1 by more than
+        this fraction at any point of significant stress: the FE specimen then responds
+        differently in kind (it localises), not by a bias that scaling the data removes.
     truncation : float, default 1e-4
         Singular values of the calibration's Jacobian below this fraction of the largest
         are directions the data do not determine; the correction does not move them.
@@ -73,6 +77,7 @@ class CorrectionOptions:
     rtol: float = 0.01
     max_iterations: int = 4
     ratio_floor: float = 0.01
+    max_deviation: float = 0.25
     truncation: float = 1e-4
     specimen: SpecimenOptions | None = None
 
@@ -86,6 +91,10 @@ class CorrectionOptions:
         if int(self.max_iterations) != self.max_iterations or self.max_iterations < 1:
             raise SpecimenError(
                 f"options.max_iterations: expected a positive integer, got {self.max_iterations!r}"
+            )
+        if not (math.isfinite(self.max_deviation) and self.max_deviation > 0.0):
+            raise SpecimenError(
+                f"options.max_deviation: expected a positive fraction, got {self.max_deviation!r}"
             )
         if not (math.isfinite(self.truncation) and 0.0 < self.truncation < 1.0):
             raise SpecimenError(
@@ -117,6 +126,9 @@ class CorrectedCalibration:
     ratios : dict of str to ndarray
         Per test name, the last correction factor
         :math:`\sigma_\mathrm{hom}/\sigma_\mathrm{FE}` on the measured points.
+    reason : str
+        Why the iteration stopped: ``"converged"``, ``"max_iterations"`` or
+        ``"deviation"`` (the ratio left ``1 ± options.max_deviation``).
     """
 
     initial: CalibrationResult
@@ -124,6 +136,7 @@ class CorrectedCalibration:
     history: pd.DataFrame
     converged: bool
     ratios: dict[str, np.ndarray] = field(repr=False)
+    reason: str = "converged"
 
     @property
     def n_iterations(self) -> int:
@@ -355,7 +368,10 @@ def fe_corrected_calibration(
     :math:`\mathbf v_0`, which leaves the directions the data do not determine where they
     are). It stops when :math:`|v_{k+1,i} - v_{k,i}| < \mathrm{rtol}\,|v_{k,i}|` for every
     fitted parameter :math:`i` (``strain_offset`` included), or after
-    ``options.max_iterations`` corrections (not converged). At the fixed point the FE model
+    ``options.max_iterations`` corrections (not converged), or as soon as a ratio leaves
+    :math:`1 \pm` ``options.max_deviation`` (not converged: a specimen whose strain
+    localises between bonded platens is not a biased homogeneous test, and scaling its data
+    by a factor of 2–4 only drives the parameters to their bounds). At the fixed point the FE model
     with :math:`\mathbf v` reproduces the measured curve as well as the homogeneous model
     reproduces the corrected one. A new fit at every iteration (a multi-start, or a local
     fit from the previous optimum) does not meet a 1 % rule: for the poorly identified
@@ -370,6 +386,7 @@ def fe_corrected_calibration(
     previous, result = None, initial
     ratios: dict[str, np.ndarray] = {}
     converged = False
+    reason = "max_iterations"
     for k in range(options.max_iterations + 1):
         values = _parameters(result)
         stderr = result.stderr
@@ -392,27 +409,38 @@ def fe_corrected_calibration(
         if previous is not None and all(
             abs(values[n] - previous[n]) < options.rtol * abs(previous[n]) for n in values
         ):
-            converged = True
+            converged, reason = True, "converged"
             break
         if k == options.max_iterations:
             break
         corrected = []
         for test in tests:
             height, diameter = geometry[test.name]
-            ratio = response_ratio(
-                result,
-                test.strain,
-                height_mm=height,
-                diameter_mm=diameter,
-                options=options,
-                progress=progress,
-            )
+            try:
+                ratio = response_ratio(
+                    result,
+                    test.strain,
+                    height_mm=height,
+                    diameter_mm=diameter,
+                    options=options,
+                    progress=progress,
+                )
+            except IncrementError as error:
+                raise IncrementError(
+                    f"test '{test.name}' (iteration {k + 1} of the correction): {error}",
+                    increment=error.increment,
+                    strain=error.strain,
+                    residual=error.residual,
+                ) from error
             ratios[test.name] = ratio
             corrected.append(
                 CalibrationTest(
                     test.strain, test.stress * ratio, test.weight, test.name, test.kind
                 )
             )
+        if any(np.max(np.abs(r - 1.0)) > options.max_deviation for r in ratios.values()):
+            reason = "deviation"
+            break
         previous = values
         result = _result_at(initial, corrected, response.optimum(corrected))
     return CorrectedCalibration(
@@ -421,4 +449,5 @@ def fe_corrected_calibration(
         history=pd.DataFrame(rows),
         converged=converged,
         ratios=ratios,
+        reason=reason,
     )

@@ -303,6 +303,8 @@ def _settings(curves: xr.Dataset, grid: xr.Dataset, correction: dict) -> dict:
         "reversal_conflicts": int(curves["reversal_conflicts"].sum()),
         "grid_scale": float(grid.attrs["tessellation_scale"]),
         "converged": bool(correction["converged"]),
+        "reason": str(correction["reason"]),
+        "max_deviation": float(correction["max_deviation"]),
         "n_iterations": int(correction["n_iterations"]),
         "max_iterations": int(correction["max_iterations"]),
         "rtol": float(correction["rtol"]),

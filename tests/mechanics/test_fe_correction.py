@@ -68,3 +68,17 @@ def test_frictionless_correction_changes_nothing(uncorrected, bonded_test):
     assert result.converged
     table = result.table()
     assert np.all(np.abs(table["change_pct"]) < 1.0)
+
+
+def test_a_ratio_beyond_the_allowed_deviation_stops_the_correction(uncorrected, bonded_test):
+    """A ratio outside 1 +- max_deviation (here below the frictionless round-off) stops the
+    iteration unconverged and leaves the uncorrected values."""
+    options = fe.CorrectionOptions(
+        **{**OPTIONS.__dict__, "platens": "frictionless", "max_deviation": 1e-12}
+    )
+    result = fe.fe_corrected_calibration(
+        [bonded_test], {"t1": (H0, D0)}, uncorrected, options=options
+    )
+    assert not result.converged and result.reason == "deviation"
+    assert result.final is result.initial
+    assert result.n_iterations == 0
