@@ -110,5 +110,9 @@ def write_fields(result, *, netcdf_path=None, vtu_dir=None) -> list[Path]:
             tmp.unlink(missing_ok=True)
         raise
     for tmp, path in written:
+        # mkstemp creates 0600; give the file the permissions of an ordinary new file
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     return [path for _, path in written]
