@@ -27,8 +27,8 @@ from mechanics.calibration._strategy import (
 from mechanics.calibration._trust import (
     covariance,
     identifiability_warnings,
+    parameter_statistics,
     per_test_metrics,
-    propagate,
 )
 
 
@@ -258,14 +258,9 @@ def calibrate(
     # Trust: covariance from the Jacobian at the optimum, propagated to model parameters.
     cov_free, _, _, _ = covariance(full, x)
     evaluations += 2 * space.size + 1
-    names, values, cov = propagate(space, x, cov_free)
-    stderr_all = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    names, values, stderr_all, corr = parameter_statistics(space, x, cov_free)
     n_model = len(space.model_names)
     std = stderr_all[:n_model]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov[:n_model, :n_model] / np.outer(std, std)
-    corr = np.clip(np.nan_to_num(corr, nan=0.0), -1.0, 1.0)
-    np.fill_diagonal(corr, 1.0)
     low, high = space.free_bounds()
     span = high - low
     at_bound = [

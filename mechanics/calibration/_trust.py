@@ -101,6 +101,26 @@ def propagate(
     return space.model_names + derived_names(space), values, T @ cov_free @ T.T
 
 
+def parameter_statistics(
+    space: ParameterSpace, x: np.ndarray, cov_free: np.ndarray
+) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
+    """Standard errors and the correlation matrix of the model parameters at ``x``.
+
+    Returns the names and values of :func:`quantities`, their standard errors, and the
+    correlation matrix of the model parameters (``space.model_names``; a parameter with
+    no spread correlates 0 with the others, 1 with itself).
+    """
+    names, values, cov = propagate(space, x, cov_free)
+    stderr = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    n_model = len(space.model_names)
+    std = stderr[:n_model]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov[:n_model, :n_model] / np.outer(std, std)
+    corr = np.clip(np.nan_to_num(corr, nan=0.0), -1.0, 1.0)
+    np.fill_diagonal(corr, 1.0)
+    return names, values, stderr, corr
+
+
 def identifiability_warnings(
     names: Sequence[str],
     values: np.ndarray,

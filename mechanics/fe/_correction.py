@@ -21,8 +21,8 @@ from mechanics.calibration import CalibrationResult, CalibrationTest, Objective,
 from mechanics.calibration._trust import (
     covariance,
     finite_difference_jacobian,
+    parameter_statistics,
     per_test_metrics,
-    propagate,
 )
 from mechanics.fe._errors import IncrementError, SpecimenError
 from mechanics.fe._mesh import specimen_mesh
@@ -259,14 +259,7 @@ def _result_at(
     elastic = previous.settings.get("initial_internal_stress", "zero") == "elastic"
     objective = Objective(list(tests), space, elastic)
     cov_free, _, _, _ = covariance(objective, x)
-    names, _, cov = propagate(space, x, cov_free)
-    stderr = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    n_model = len(space.model_names)
-    std = stderr[:n_model]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov[:n_model, :n_model] / np.outer(std, std)
-    corr = np.clip(np.nan_to_num(corr, nan=0.0), -1.0, 1.0)
-    np.fill_diagonal(corr, 1.0)
+    names, _, stderr, corr = parameter_statistics(space, x, cov_free)
     params, offset = space.unpack(x)
     mse = objective.mse(x)
     return dataclasses.replace(

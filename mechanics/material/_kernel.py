@@ -507,47 +507,36 @@ def _consistent_tangent(
             T[c, a, b, d] = value
             T[a, c, d, b] = value
             T[c, a, d, b] = value
-    # G = F Q; dP_iJ/dF_kL = delta_ik S_JL + G_ia Q_Jc G_kb Q_Ld T_acbd.
+    # G = F Q; dP_iJ/dF_kL = delta_ik S_JL + G_ia Q_Jc G_kb Q_Ld T_acbd, that is
+    # R T R^T with T as a 9 x 9 matrix (ac, bd) and R = G (x) Q, R_(iJ),(ac) = G_ia Q_Jc.
     for i in range(3):
         for a in range(3):
             acc = 0.0
             for k in range(3):
                 acc += F[i, k] * Q[k, a]
             G[i, a] = acc
-    for i in range(3):
-        for c in range(3):
-            for b in range(3):
-                for d in range(3):
-                    acc = 0.0
-                    for a in range(3):
-                        acc += G[i, a] * T[a, c, b, d]
-                    T1[i, c, b, d] = acc
+    R = T1.reshape(9, 9)
     for i in range(3):
         for Jx in range(3):
-            for b in range(3):
-                for d in range(3):
-                    acc = 0.0
-                    for c in range(3):
-                        acc += Q[Jx, c] * T1[i, c, b, d]
-                    T2[i, Jx, b, d] = acc
-    for i in range(3):
-        for Jx in range(3):
-            for k in range(3):
-                for d in range(3):
-                    acc = 0.0
-                    for b in range(3):
-                        acc += G[k, b] * T2[i, Jx, b, d]
-                    T1[i, Jx, k, d] = acc
-    for i in range(3):
-        for Jx in range(3):
-            for k in range(3):
-                for L in range(3):
-                    acc = 0.0
-                    for d in range(3):
-                        acc += Q[L, d] * T1[i, Jx, k, d]
-                    if i == k:
-                        acc += S_ref[Jx, L]
-                    dPdF[i, Jx, k, L] = acc
+            for a in range(3):
+                for c in range(3):
+                    R[3 * i + Jx, 3 * a + c] = G[i, a] * Q[Jx, c]
+    M9 = T.reshape(9, 9)
+    RM = T2.reshape(9, 9)
+    for row in range(9):
+        for col in range(9):
+            acc = 0.0
+            for k in range(9):
+                acc += R[row, k] * M9[k, col]
+            RM[row, col] = acc
+    for row in range(9):
+        i, Jx = row // 3, row % 3
+        for col in range(9):
+            k, L = col // 3, col % 3
+            acc = S_ref[Jx, L] if i == k else 0.0
+            for m in range(9):
+                acc += RM[row, m] * R[col, m]
+            dPdF[i, Jx, k, L] = acc
 
 
 @njit(**_JIT)
