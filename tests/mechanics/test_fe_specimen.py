@@ -149,38 +149,24 @@ def test_bonded_platens_barrel_and_stiffen(stand_in, bonded):
     assert np.all(ratio > 1.05)
 
 
-@pytest.mark.slow
-def test_mesh_convergence_of_the_bonded_peak_force(stand_in):
-    # The bonded edge meets the free surface in a stress singularity, so the force
-    # converges like h^0.6-0.7: meshes refined by 3 halve the differences.
-    strain = mechanics.strain_path([0.16], step=0.04)
-    peaks = []
-    for n in (4, 12, 36):
-        mesh = fe.specimen_mesh(H0, D0, n_radial=n, n_axial=n, grading=4.0)
-        result = fe.simulate_specimen(
-            stand_in, strain, height_mm=H0, diameter_mm=D0, mesh=mesh, progress=False
-        )
-        peaks.append(result.curve["force_N"].max().item())
-    differences = np.abs(np.diff(peaks))
-    assert differences[0] >= 2.0 * differences[1]
-    assert differences[1] < 0.01 * peaks[-1]
-
-
 def _real_material():
     return EndochronicDamage(mechanics.presets.load("85-15"), bulk_modulus=0.0)
 
 
 @pytest.mark.slow
-def test_mesh_convergence_of_the_bonded_peak_force_of_85_15():
-    """Issue 21's criterion with the endochronic material: three meshes refined by 3, the
-    differences of the peak force shrink by at least 2x per refinement."""
-    strain = mechanics.strain_path([0.16], step=0.02)
+@pytest.mark.parametrize(("material", "step"), [("stand-in", 0.04), ("85-15", 0.02)])
+def test_mesh_convergence_of_the_bonded_peak_force(stand_in, material, step):
+    """Three meshes refined by 3, the differences of the peak force shrink by at least 2x
+    per refinement (issue 21). The bonded edge meets the free surface in a stress
+    singularity, so the force converges like h^0.6-0.7: halving the cells is not enough."""
+    strain = mechanics.strain_path([0.16], step=step)
     peaks = []
     for n in (4, 12, 36):
         mesh = fe.specimen_mesh(H0, D0, n_radial=n, n_axial=n, grading=4.0)
         result = fe.simulate_specimen(
-            _real_material(), strain, height_mm=H0, diameter_mm=D0, mesh=mesh, progress=False
-        )
+            stand_in if material == "stand-in" else _real_material(),
+            strain, height_mm=H0, diameter_mm=D0, mesh=mesh, progress=False,
+        )  # fmt: skip
         peaks.append(result.curve["force_N"].max().item())
     differences = np.abs(np.diff(peaks))
     assert differences[0] >= 2.0 * differences[1]
@@ -213,26 +199,11 @@ def test_bonded_85_15_runs_through_reversals_and_barrels():
 
 
 @pytest.mark.slow
-def test_frictionless_equals_the_homogeneous_model_over_three_cycles():
-    strain = mechanics.cyclic_path(0.16, 0.08, 3, step=4e-3)
-    result = fe.simulate_specimen(
-        _real_material(),
-        strain,
-        height_mm=H0,
-        diameter_mm=D0,
-        platens="frictionless",
-        mesh=fe.specimen_mesh(H0, D0, n_radial=4, n_axial=4),
-        progress=False,
-    )
-    expected = mechanics.simulate_uniaxial(mechanics.presets.load("85-15"), strain)
-    error = np.abs(result.curve["stress_MPa"].values - expected).max()
-    assert error <= 5e-3 * expected.max()
-
-
-@pytest.mark.slow
-def test_frictionless_equals_the_homogeneous_model_over_twenty_cycles():
-    """Issue 21's criterion: the 85-15 20-cycle programme within 0.5 % of the peak stress."""
-    strain = mechanics.cyclic_path(0.16, 0.08, 20, step=4e-3)
+@pytest.mark.parametrize("n_cycles", [3, 20])
+def test_frictionless_equals_the_homogeneous_model(n_cycles):
+    """Issue 21's criterion: the 85-15 programme (20 cycles 16/8 %) within 0.5 % of the peak
+    stress of simulate_uniaxial on the same path."""
+    strain = mechanics.cyclic_path(0.16, 0.08, n_cycles, step=4e-3)
     result = fe.simulate_specimen(
         _real_material(),
         strain,
