@@ -55,13 +55,15 @@ class SpecimenOptions:
     tolerance : float, default 1e-8
         Newton convergence: the residual norm on the free degrees of freedom relative to
         the norm of the reactions (FElupe's criterion).
-    max_iterations : int, default 16
-        Newton iterations per increment before the increment is declared failed.
+    max_iterations : int, default 40
+        Newton iterations per pass of an increment before it is halved (near the cusp of
+        the damage law at its historical maximum, Eq. 5.13 with p < 1, Newton converges
+        slowly).
     """
 
     bulk_modulus: float | None = None
     tolerance: float = 1e-8
-    max_iterations: int = 16
+    max_iterations: int = 40
 
     def __post_init__(self) -> None:
         if self.bulk_modulus is not None and not (
