@@ -16,6 +16,7 @@ import xarray as xr
 from scipy import stats
 
 from pipeline._errors import InputError
+from pipeline.ct._pictures import pyplot, save_png
 
 
 def radial_profiles(tessellations: Sequence[xr.Dataset], names: Sequence[str]) -> pd.DataFrame:
@@ -158,9 +159,7 @@ def save_profiles_png(
     With ``differences`` (from :func:`compare_scans`, for the last scan against the first)
     significant rings are marked with a star.
     """
-    from pipeline.ct._pictures import _figure, _save
-
-    plt = _figure()
+    plt = pyplot()
     data = profiles[profiles["phase"] == phase]
     discs = sorted(data["disc"].unique())
     fig, axes = plt.subplots(
@@ -196,4 +195,4 @@ def save_profiles_png(
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    _save(fig, path)
+    save_png(fig, path)

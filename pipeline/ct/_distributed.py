@@ -24,6 +24,8 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline._errors import InputError
+from pipeline.ct._stream import label_and_write
+from pipeline.io.ct_labels import ZarrLabelWriter
 
 # Scattered with random keys (``hash=False``): the engines of two passes over one scan
 # pickle alike, so content-hashed keys collided, and releasing the first pass's data
@@ -47,9 +49,7 @@ def histogram_on_cluster(client, engine, chunks) -> np.ndarray:
 
 
 def _labels_task(engine, z0, z1, keys, al_key, use_al, geometry, writer, pictures):
-    from pipeline.ct._segment import _label_chunk
-
-    return _label_chunk(engine, z0, z1, keys, al_key, use_al, geometry, writer, pictures, False)
+    return label_and_write(engine, z0, z1, keys, al_key, use_al, geometry, writer, pictures, False)
 
 
 def labels_on_cluster(client, engine, chunks, keys, al_key, use_al, geometry, writer, pictures):
@@ -57,8 +57,6 @@ def labels_on_cluster(client, engine, chunks, keys, al_key, use_al, geometry, wr
 
     The workers write the labels themselves, so ``writer`` must be a Zarr writer.
     """
-    from pipeline.io.ct_labels import ZarrLabelWriter
-
     if writer is not None and not isinstance(writer, ZarrLabelWriter):
         raise InputError("labels on a dask cluster must be written to a .zarr folder")
     remote = client.scatter([engine, geometry, writer, pictures], broadcast=True, hash=False)

@@ -64,7 +64,8 @@ def _box3_every_other(plane, scale):
     return out
 
 
-def _coarse_factor(shape_yx: tuple[int, int]) -> int:
+def coarse_factor(shape_yx: tuple[int, int]) -> int:
+    """Block size of the coarse grid on which a slice's mask is first built."""
     return max(1, min(shape_yx) // _COARSE_TARGET)
 
 
@@ -103,7 +104,7 @@ def slice_mask(
     a block-mean grid of about 200² and only the boundary band is refined at full
     resolution, which keeps the mask at a few ms per slice.
     """
-    b = _coarse_factor(plane.shape)
+    b = coarse_factor(plane.shape)
     ny, nx = plane.shape
     if b == 1:
         coarse = ndimage.uniform_filter(plane.astype(np.float32), size=3)
@@ -329,7 +330,7 @@ def plane_runs(plane_raw: np.ndarray, coarse: np.ndarray | None, scale: float, t
     ``coarse`` is the block-mean grid from :func:`survey_planes` (``None`` for slices
     small enough to be masked at full resolution).
     """
-    b = _coarse_factor(plane_raw.shape)
+    b = coarse_factor(plane_raw.shape)
     if b == 1:
         return mask_runs(slice_mask(plane_raw.astype(np.float32) * np.float32(scale), threshold))
     body = coarse_body(coarse, threshold, _closing(b, None))

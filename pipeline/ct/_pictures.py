@@ -36,7 +36,8 @@ def colour_labels(labels: np.ndarray) -> np.ndarray:
     return PHASE_COLOURS[np.clip(labels, 0, 4)]
 
 
-def _figure():
+def pyplot():
+    """``matplotlib.pyplot`` on the non-interactive Agg backend (imported on first use)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -45,13 +46,14 @@ def _figure():
     return plt
 
 
-def _save(fig, path: str | Path) -> None:
+def save_png(fig, path: str | Path) -> None:
+    """Write a figure as PNG atomically, without a timestamp or software tag, and close it."""
     from pipeline.io import atomic_path
 
     path = Path(path)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110, metadata={"Software": None})
-    _figure().close(fig)
+    pyplot().close(fig)
 
 
 def save_slices_png(
@@ -71,7 +73,7 @@ def save_slices_png(
     voxel_size_mm : float
         For the axis scale in mm.
     """
-    plt = _figure()
+    plt = pyplot()
     from matplotlib.patches import Patch
 
     # Panels 4.2 in wide, as tall as the images (a central section is wide and flat), and
@@ -98,7 +100,7 @@ def save_slices_png(
     if suptitle:
         fig.suptitle(suptitle)
     fig.tight_layout(rect=(0, (0.3 * legend_rows + 0.05) / height, 1, 1 - 0.35 / height))
-    _save(fig, path)
+    save_png(fig, path)
 
 
 def save_histogram_png(
@@ -118,7 +120,7 @@ def save_histogram_png(
     bounds : list of float
         Ascending thresholds in 8-bit gray units between consecutive phases.
     """
-    plt = _figure()
+    plt = pyplot()
     counts = np.asarray(hist, dtype=float)
     if counts.ndim == 2:
         counts = counts.sum(axis=1)
@@ -135,4 +137,4 @@ def save_histogram_png(
     if title:
         ax.set_title(title, fontsize=9)
     fig.tight_layout()
-    _save(fig, path)
+    save_png(fig, path)

@@ -13,6 +13,7 @@ import numpy as np
 from scipy import ndimage
 
 from pipeline._errors import InputError
+from pipeline.ct._kernels import convolve_yx
 
 _TRUNCATE = 4.0
 RHO_BINS_PER_VOX = 4
@@ -274,7 +275,7 @@ def gaussian_smooth(
     along_z = np.empty((z1 - z0, *data.shape[1:]), dtype=np.float32)
     _convolve_z(data, weights, along_z, z0)
     out = np.empty_like(along_z)
-    _convolve_yx(along_z, weights, out)
+    convolve_yx(along_z, weights, out)
     return out
 
 
@@ -293,39 +294,3 @@ def _convolve_z(src, w, dst, z0):
                 wk = w[k + r]
                 for x in range(nx):
                     dst[k0, y, x] += wk * src[zz, y, x]
-
-
-@numba.njit(cache=True, fastmath=True, inline="always")
-def _axpy(acc, src, w):
-    """acc += w · src over two equal 1D views (integer or float src).
-
-    Callers pass slices (``acc[a:b]``), never bounds: a loop ``range(a, b)`` over signed
-    runtime bounds keeps numba's negative-index wraparound in the loop body and LLVM
-    leaves it scalar (0.9 ns per element here against 0.1 ns vectorised); over
-    ``range(view.size)`` the index is provably non-negative and the loop vectorises.
-    """
-    for x in range(acc.size):
-        acc[x] += w * np.float32(src[x])
-
-
-@numba.njit(cache=True, parallel=True, fastmath=True)
-def _convolve_yx(src, w, dst):
-    """Convolve every slice along y, then x (edge-replicated), rows in parallel."""
-    nz, ny, nx = src.shape
-    r = (w.size - 1) // 2
-    tmp = np.empty((ny, nx), dtype=np.float32)
-    for z in range(nz):
-        for y in numba.prange(ny):
-            acc = tmp[y]
-            acc[:] = 0.0
-            for k in range(-r, r + 1):
-                _axpy(acc, src[z, min(max(y + k, 0), ny - 1)], w[k + r])
-        for y in numba.prange(ny):
-            row = np.empty(nx + 2 * r, dtype=np.float32)
-            row[r : r + nx] = tmp[y]
-            row[:r] = tmp[y, 0]
-            row[r + nx :] = tmp[y, nx - 1]
-            out = dst[z, y]
-            out[:] = 0.0
-            for k in range(2 * r + 1):
-                _axpy(out, row[k : k + nx], w[k])

@@ -32,7 +32,8 @@ import numba
 import numpy as np
 
 from pipeline._errors import InputError
-from pipeline.ct._mask import MaskRuns, _coarse_factor, air_threshold, plane_runs, survey_planes
+from pipeline.ct._distributed import histogram_on_cluster, labels_on_cluster
+from pipeline.ct._mask import MaskRuns, air_threshold, coarse_factor, plane_runs, survey_planes
 from pipeline.ct._preprocess import (
     PreprocessSettings,
     fit_cupping,
@@ -47,10 +48,12 @@ from pipeline.ct._stream import (
     PRIMARY_LEVELS_PER_GRAY,
     ChunkEngine,
     ElementMaps,
-    SlabReader,
+    label_and_write,
 )
 from pipeline.ct._tessellation import PHASES, SpecimenAxis, TessellationAccumulator, fit_axis
 from pipeline.ct._thresholds import FractionThresholds, GrayHistogram, fraction_thresholds
+from pipeline.io.ct_labels import label_writer
+from pipeline.io.ct_slabs import SlabReader
 
 _BORDER_TOLERANCE = 0.02
 METHODS = ("unsmoothed-al", "smoothed")
@@ -181,7 +184,7 @@ def survey_scan(
     threshold = air_threshold(sample_raw)
     rho = rotation_radius((ny, nx), settings.rotation_center_yx)
     n_rho = int(rho.max()) + 1
-    b = _coarse_factor((ny, nx))
+    b = coarse_factor((ny, nx))
     n_groups = -(-nz // CHUNK)
     ring_signals = np.zeros((n_groups, n_rho), dtype=np.float32)
     row_counts = np.zeros(nz * ny, dtype=np.int64)
@@ -310,8 +313,6 @@ def scan_histogram(
     engine = ChunkEngine(stack, survey, settings)
     chunks = _chunks(stack.shape[0])
     if client is not None:
-        from pipeline.ct._distributed import histogram_on_cluster
-
         return histogram_on_cluster(client, engine, chunks)
     hist = np.zeros((N_PRIMARY, N_SCORE), dtype=np.int64)
     engine.sequential = True
@@ -351,12 +352,10 @@ class ScanThresholds:
 
         rows = []
         main = self.main.as_frame().set_index("phase")
-        scale = self.main.n_voxels
-        total = scale + (0 if self.aluminium is None else 0)
         for phase in PHASES:
             if phase in main.index:
                 row = main.loc[phase]
-                share = row["achieved_fraction"] * scale / total
+                share = row["achieved_fraction"]
                 if self.aluminium is not None:
                     share = row["achieved_fraction"] * (1 - self.targets["aluminium"])
                 rows.append(
@@ -510,8 +509,6 @@ def segment_scan(
     client : dask.distributed.Client, optional
         Run the chunks as tasks on this cluster (labels must then go to a ``.zarr``).
     """
-    from pipeline.io.ct_labels import label_writer
-
     nz, ny, nx = stack.shape
     engine = ChunkEngine(stack, survey, settings)
     keys = np.array(thresholds.main.keys, dtype=np.float64).reshape(-1, 3)
@@ -536,15 +533,13 @@ def segment_scan(
     chunks = _chunks(nz)
     with label_writer(labels_path, stack.shape, description) as writer:
         if client is not None:
-            from pipeline.ct._distributed import labels_on_cluster
-
             results = labels_on_cluster(
                 client, engine, chunks, keys, al_key, use_al, geometry, writer, pictures
             )
         else:
             engine.sequential = True
             results = (
-                _label_chunk(engine, z0, z1, keys, al_key, use_al, geometry, writer, pictures)
+                label_and_write(engine, z0, z1, keys, al_key, use_al, geometry, writer, pictures)
                 for z0, z1 in chunks
             )
         try:
@@ -570,15 +565,6 @@ def segment_scan(
         transverse=dict(sorted(pictures.transverse.items())),
         tessellation=None if accumulator is None else accumulator.dataset(),
     )
-
-
-def _label_chunk(engine, z0, z1, keys, al_key, use_al, geometry, writer, pictures, keep=True):
-    """Label one chunk, write it and pick its picture slices (also run on dask workers)."""
-    labels, counts, tess, prepared = engine.labels(z0, z1, keys, al_key, use_al, geometry)
-    if writer is not None:
-        writer.write(z0, labels)
-    picked = pictures.pick(engine, z0, labels, prepared)
-    return counts, tess, picked, (labels if keep else None)
 
 
 class _Pictures:

@@ -20,18 +20,19 @@ No float copy of the volume is ever made.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
 
+from pipeline.ct._kernels import axpy, convolve_yx, element_map, splitmix
 from pipeline.ct._preprocess import (
     PreprocessSettings,
-    _axpy,
-    _convolve_yx,
+    gaussian_smooth,
     gaussian_weights,
     rotation_radius,
 )
-from pipeline.ct._tessellation import _element_map
-from pipeline.ct._thresholds import _splitmix
+from pipeline.io.ct_slabs import SlabReader
 
 CHUNK = 32
 """Slices per chunk: one ring-artifact group, the z size of a label chunk."""
@@ -74,7 +75,7 @@ def _axpy3(acc, s0, s1, s2, w0, w1, w2, assign):
     """acc (+)= w0 · s0 + w1 · s1 + w2 · s2 over equal 1D views.
 
     Three taps per sweep: a convolution is bound by the loads and stores of ``acc``, so
-    summing three sources in registers moves 5 values per element and 3 taps instead of 9.
+    three sources are summed in registers before ``acc`` is loaded and stored once.
     """
     if assign:
         for x in range(acc.size):
@@ -106,7 +107,7 @@ def _taps_z(acc, raw, zr, yy, xa, xb, wz):
         )
         k += 3
     while k < n_taps:
-        _axpy(acc, raw[_clamp(zr - r + k, 0, last), yy, xa:xb], wz[k])
+        axpy(acc, raw[_clamp(zr - r + k, 0, last), yy, xa:xb], wz[k])
         k += 1
 
 
@@ -131,7 +132,7 @@ def _taps_y(acc, zc, y, ya, ny, ra, rb, w):
         )
         k += 3
     while k < n_taps:
-        _axpy(acc, zc[_clamp(y - r + k, 0, ny - 1) - ya, ra:rb], w[k])
+        axpy(acc, zc[_clamp(y - r + k, 0, ny - 1) - ya, ra:rb], w[k])
         k += 1
 
 
@@ -154,15 +155,116 @@ def _taps_x(acc, row, x0, x1, w):
         )
         k += 3
     while k < n_taps:
-        _axpy(acc, row[x0 + k : x1 + k], w[k])
+        axpy(acc, row[x0 + k : x1 + k], w[k])
         k += 1
 
 
+class PreparedChunk(NamedTuple):
+    """Everything the fused kernels need of one chunk (``ChunkEngine._prepare``).
+
+    Attributes
+    ----------
+    raw : (n, Y, X) uint8/uint16 ndarray
+        The chunk's raw slices with their halo.
+    first : int
+        Index in ``raw`` of the chunk's first slice.
+    n_out : int
+        Slices of the chunk.
+    cmaps, smaps : (slots, Y, X) float32 ndarrays
+        Additive correction maps :math:`c_j` of the ring groups and their yx-smoothed
+        maps :math:`G_{yx} * c_j`.
+    own_map : (n_out,) int64 ndarray
+        Slot of the map of each slice's own ring group.
+    mix_index, mix_weight : (n_out, 2) int64 and float32 ndarrays
+        Slots and Gaussian weights of the (at most two) groups the z kernel of a slice
+        reaches.
+    offsets, starts, stops : int64 ndarrays
+        Mask runs of the chunk's rows (:meth:`pipeline.ct._mask.MaskRuns.rows`).
+    """
+
+    raw: np.ndarray
+    first: int
+    n_out: int
+    cmaps: np.ndarray
+    smaps: np.ndarray
+    own_map: np.ndarray
+    mix_index: np.ndarray
+    mix_weight: np.ndarray
+    offsets: np.ndarray
+    starts: np.ndarray
+    stops: np.ndarray
+
+
+def histogram_chunk(
+    chunk: PreparedChunk, *, scale: float, weights: np.ndarray, hist: np.ndarray
+) -> None:
+    """Smooth a chunk and add its joint histogram to ``hist`` (pass 2).
+
+    Parameters
+    ----------
+    chunk : PreparedChunk
+    scale : float
+        Raw gray value to the 8-bit scale (1 or 1/256).
+    weights : (2r + 1,) float32 ndarray
+        Gaussian weights (:func:`pipeline.ct._preprocess.gaussian_weights`).
+    hist : (threads, 1024, 256) int32 ndarray
+        ``hist[thread, smoothed level, unsmoothed level]`` is added to, per numba thread.
+    """
+    _fused_chunk(*chunk, scale, weights, hist, None)
+
+
+def label_chunk(
+    chunk: PreparedChunk,
+    *,
+    scale: float,
+    weights: np.ndarray,
+    keys: np.ndarray,
+    al_key: np.ndarray,
+    use_al: bool,
+    start_index: np.uint64,
+    labels: np.ndarray,
+    element_maps: np.ndarray,
+    element_map_index: np.ndarray,
+    disc: np.ndarray,
+    tess: np.ndarray,
+    counts: np.ndarray,
+) -> None:
+    """Smooth a chunk, classify its voxels and count them per phase and element (pass 3).
+
+    The classification is that of the fraction-constrained keys (see
+    :func:`pipeline.ct._segment.scan_thresholds`), ties broken by the hash of the voxel's
+    global index.
+
+    Parameters
+    ----------
+    chunk, scale, weights
+        As :func:`histogram_chunk`.
+    keys : (K, 3) float64 ndarray
+        Main keys (smoothed level, unsmoothed level, tie hash), K ≤ 3.
+    al_key : (3,) float64 ndarray
+        Aluminium key (unsmoothed level, smoothed level, tie hash), used when ``use_al``.
+    start_index : uint64
+        Global linear index of the chunk's first voxel (the tie hash's input).
+    labels : (n_out, Y, X) uint8 ndarray
+        Zeroed on entry; the labels of the voxels inside the mask runs are written.
+    element_maps : (n_maps, Y, X) int16 ndarray
+        Tessellation element of every pixel (−1: none), ``element_map_index[k]`` the map of
+        slice ``k`` and ``disc[k]`` its disc.
+    tess : (threads, n_discs, n_elements, 5) int64 ndarray
+        Voxels per label and element, added to per numba thread.
+    counts : (threads, 5) int64 ndarray
+        Voxels per label, added to per numba thread (label 0 not counted).
+    """
+    classify = (
+        keys, al_key, use_al, start_index, labels, element_maps, element_map_index, disc,
+        tess, counts,
+    )  # fmt: skip
+    _fused_chunk(*chunk, scale, weights, None, classify)
+
+
 @numba.njit(cache=True, parallel=True, fastmath=True)
-def fused_chunk(
+def _fused_chunk(
     raw,
-    scale,
-    w,
     first,
     n_out,
     cmaps,
@@ -173,27 +275,17 @@ def fused_chunk(
     offsets,
     starts,
     stops,
-    mode,
+    scale,
+    w,
     hist,
-    keys,
-    al_key,
-    use_al,
-    start_index,
-    labels,
-    emaps,
-    emap_index,
-    disc,
-    tess,
-    counts,
+    classify,
 ):
     """Smooth ``n_out`` slices of ``raw`` from index ``first``; histogram or classify.
 
-    ``mode == 0`` adds ``hist[thread, smoothed level, unsmoothed level]``; ``mode == 1``
-    writes ``labels`` and adds ``tess[thread, disc, element, label]`` and
-    ``counts[thread, label]``. Only voxels inside the mask runs are visited. The
-    classification is that of the fraction-constrained keys (see
-    :func:`pipeline.ct._segment.scan_thresholds`), ties broken by the voxel's global
-    index hash.
+    Exactly one of ``hist`` (:func:`histogram_chunk`) and ``classify`` (the arguments of
+    :func:`label_chunk` as a tuple) is given; the other is None, and numba compiles one
+    kernel for each without the other's branch. Only voxels inside the mask runs are
+    visited.
     """
     ny, nx = raw.shape[1:]
     r = (w.size - 1) // 2
@@ -201,12 +293,14 @@ def fused_chunk(
     n_bands = (ny + _BAND - 1) // _BAND
     scale32 = np.float32(scale)
     wz = w * scale32
-    kt = np.full(6, np.inf)  # main keys as (p, q) pairs, unused ones never passed
-    for n in range(keys.shape[0]):
-        kt[2 * n], kt[2 * n + 1] = keys[n, 0], keys[n, 1]
-    at = np.full(3, np.inf)  # aluminium key (q, p, hash); none: never passed
-    if use_al:
-        at[:] = al_key[:3]
+    if classify is not None:
+        keys, al_key, use_al, start_index, labels, emaps, emap_index, disc, tess, counts = classify
+        kt = np.full(6, np.inf)  # main keys as (p, q) pairs, unused ones never passed
+        for n in range(keys.shape[0]):
+            kt[2 * n], kt[2 * n + 1] = keys[n, 0], keys[n, 1]
+        at = np.full(3, np.inf)  # aluminium key (q, p, hash); none: never passed
+        if use_al:
+            at[:] = al_key[:3]
     for band in numba.prange(n_bands):
         t = numba.get_thread_id()
         y0 = band * _BAND
@@ -268,17 +362,18 @@ def fused_chunk(
                         qv,
                         top_p,
                     )
-                    if mode == 0:
+                    if hist is not None:
                         for m in range(n):
                             hist[t, int(pv[m]), int(qv[m])] += 1
-                        continue
-                    lab = labels[k, y, x0:x1]
-                    _classify(pv, qv, lab, kt, at)
-                    index = start_index + np.uint64((k * ny + y) * nx + x0)
-                    for m in range(n):
-                        if lab[m] == _TIE:
-                            lab[m] = _tie_phase(pv[m], qv[m], index + np.uint64(m), keys, at)
-                    _count_run(lab, emaps[emap_index[k], y, x0:x1], tess[t, disc[k]], counts[t])
+                    if classify is not None:
+                        lab = labels[k, y, x0:x1]
+                        _classify(pv, qv, lab, kt, at)
+                        index = start_index + np.uint64((k * ny + y) * nx + x0)
+                        for m in range(n):
+                            if lab[m] == _TIE:
+                                lab[m] = _tie_phase(pv[m], qv[m], index + np.uint64(m), keys, at)
+                        erow = emaps[emap_index[k], y, x0:x1]
+                        _count_run(lab, erow, tess[t, disc[k]], counts[t])
 
 
 @numba.njit(cache=True, fastmath=True, inline="always")
@@ -335,14 +430,14 @@ def _tie_phase(p, q, index, keys, al_key):
     """Exact phase of a voxel on a key: ties broken by the hash of its global index."""
     if q > al_key[0] or (
         q == al_key[0]
-        and (p > al_key[1] or (p == al_key[1] and _splitmix(index, _SALT_AL) >= al_key[2]))
+        and (p > al_key[1] or (p == al_key[1] and splitmix(index, _SALT_AL) >= al_key[2]))
     ):
         return np.uint8(4)
     phase = 1
     for n in range(keys.shape[0]):
         kp, ks = keys[n, 0], keys[n, 1]
         if p > kp or (
-            p == kp and (q > ks or (q == ks and _splitmix(index, _SALT_MAIN) >= keys[n, 2]))
+            p == kp and (q > ks or (q == ks and splitmix(index, _SALT_MAIN) >= keys[n, 2]))
         ):
             phase += 1
         else:
@@ -382,67 +477,6 @@ def _count_run(lab, erow, tess_d, counts):
             tess_d[e, 3] += c3
             tess_d[e, 4] += c4
         x = xe
-
-
-class SlabReader:
-    """Reads slabs of a stack into two reused buffers, the next slab in the background.
-
-    ``read(z0, z1, ahead=(n0, n1))`` returns slices z0 … z1 − 1 and starts reading
-    n0 … n1 − 1 into the other buffer on a thread (file reads release the GIL), so that
-    the read — 0.3 ns per voxel on one core while the other waits — overlaps the
-    parallel kernels. The returned slab stays valid until the next ``read``. Buffers are
-    kept because fresh large allocations fault every page (as slow as the read itself on
-    virtual machines).
-    """
-
-    def __init__(self, stack, max_slices: int, dtype):
-        self.stack = stack
-        self.shape = (int(max_slices), *(int(s) for s in stack.shape[1:]))
-        self.dtype = np.dtype(dtype)
-        self._buffers: list = [None, None]
-        self._current = 1
-        self._pending = None  # ((n0, n1), future, buffer index)
-        self._pool = None
-
-    def _slab(self, index: int, z0: int, z1: int) -> np.ndarray:
-        if self._buffers[index] is None:
-            self._buffers[index] = np.empty(self.shape, dtype=self.dtype)
-        return self._buffers[index][: z1 - z0]
-
-    def _fill(self, out: np.ndarray, z0: int, z1: int) -> np.ndarray:
-        if hasattr(self.stack, "read_into"):
-            return self.stack.read_into(z0, z1, out)
-        out[:] = np.asarray(self.stack[z0:z1])
-        return out
-
-    def read(self, z0: int, z1: int, ahead: tuple[int, int] | None = None) -> np.ndarray:
-        slab = None
-        if self._pending is not None:
-            wanted, future, index = self._pending
-            self._pending = None
-            future.result()  # also when unwanted: its buffer is about to be reused
-            if wanted == (z0, z1):
-                slab, self._current = self._slab(index, z0, z1), index
-        if slab is None:
-            self._current = 1 - self._current
-            slab = self._fill(self._slab(self._current, z0, z1), z0, z1)
-        if ahead is not None and ahead[1] > ahead[0] and hasattr(self.stack, "read_into"):
-            from concurrent.futures import ThreadPoolExecutor
-
-            if self._pool is None:
-                self._pool = ThreadPoolExecutor(1)
-            index = 1 - self._current
-            out = self._slab(index, *ahead)
-            self._pending = (tuple(ahead), self._pool.submit(self._fill, out, *ahead), index)
-        return slab
-
-    def close(self) -> None:
-        if self._pending is not None:
-            self._pending[1].result()
-            self._pending = None
-        if self._pool is not None:
-            self._pool.shutdown()
-            self._pool = None
 
 
 class ChunkEngine:
@@ -535,7 +569,7 @@ class ChunkEngine:
             use_cup,
         )
         if self.halo:
-            _convolve_yx(cslots[slot : slot + 1], self.weights, sslots[slot : slot + 1])
+            convolve_yx(cslots[slot : slot + 1], self.weights, sslots[slot : slot + 1])
         else:
             sslots[slot] = cslots[slot]
         self._slot_of[group] = slot
@@ -550,7 +584,7 @@ class ChunkEngine:
             self._reader.close()
             self._reader = None
 
-    def _prepare(self, z0: int, z1: int):
+    def _prepare(self, z0: int, z1: int) -> PreparedChunk:
         nz = self.shape[0]
         h0, h1 = self._halo_range(z0, z1)
         if self._reader is None:
@@ -576,7 +610,9 @@ class ChunkEngine:
             for n, (g, a) in enumerate(sorted(share.items())):
                 mix_index[k, n], mix_weight[k, n] = g, a
         off, starts, stops = self.survey.mask.rows(z0, z1)
-        return raw, z0 - h0, n_out, cmaps, smaps, own, mix_index, mix_weight, off, starts, stops
+        return PreparedChunk(
+            raw, z0 - h0, n_out, cmaps, smaps, own, mix_index, mix_weight, off, starts, stops
+        )
 
     # ---------------------------------------------------------------- chunk work
     def histogram(self, z0: int, z1: int) -> np.ndarray:
@@ -585,25 +621,7 @@ class ChunkEngine:
         n_threads = numba.get_num_threads()
         # int32 per chunk (≤ 32 slices of ≤ 2^26 voxels) keeps the tables small.
         hist = np.zeros((n_threads, N_PRIMARY, N_SCORE), dtype=np.int32)
-        dummy3 = np.zeros((1, 1, 1), dtype=np.uint8)
-        fused_chunk(
-            prepared[0],
-            self.scale,
-            self.weights,
-            *prepared[1:],
-            0,
-            hist,
-            np.zeros((0, 3)),
-            np.zeros(3),
-            False,
-            np.uint64(0),
-            dummy3,
-            np.zeros((1, 1, 1), dtype=np.int16),
-            np.zeros(prepared[2], dtype=np.int64),
-            np.zeros(prepared[2], dtype=np.int64),
-            np.zeros((1, 1, 1, 5), dtype=np.int64),
-            np.zeros((1, 5), dtype=np.int64),
-        )
+        histogram_chunk(prepared, scale=self.scale, weights=self.weights, hist=hist)
         return hist.sum(axis=0, dtype=np.int64)
 
     def labels(self, z0: int, z1: int, keys, al_key, use_al: bool, geometry=None):
@@ -616,13 +634,14 @@ class ChunkEngine:
             Voxels per label.
         tess : (n_discs, n_elements, 5) int64 ndarray or None
             Voxels per label in every tessellation element (label 0 not counted).
-        raw : the chunk's raw slices with halo, and the index of z0 in it
+        prepared : PreparedChunk
+            The chunk's inputs (raw slices with halo, maps), for :meth:`corrected`.
         """
         keys = np.ascontiguousarray(keys, dtype=np.float64).reshape(-1, 3)
         if keys.shape[0] > 3:
             raise ValueError(f"at most 3 main keys (4 phases), got {keys.shape[0]}")
         prepared = self._prepare(z0, z1)
-        n_out = prepared[2]
+        n_out = prepared.n_out
         ny, nx = self.shape[1:]
         labels = self._buffer("labels", (CHUNK, ny, nx), np.uint8)[:n_out]
         labels[:] = 0
@@ -637,47 +656,58 @@ class ChunkEngine:
             disc = geometry.disc_of_slice[z0:z1]
             tess = np.zeros((n_threads, geometry.n_discs, geometry.n_elements, 5), dtype=np.int64)
         counts = np.zeros((n_threads, 5), dtype=np.int64)
-        fused_chunk(
-            prepared[0],
-            self.scale,
-            self.weights,
-            *prepared[1:],
-            1,
-            np.zeros((1, 1, 1), dtype=np.int32),
-            keys,
-            np.ascontiguousarray(al_key, dtype=np.float64),
-            bool(use_al),
-            np.uint64(z0 * ny * nx),
-            labels,
-            emaps,
-            emap_index,
-            disc,
-            tess,
-            counts,
+        label_chunk(
+            prepared,
+            scale=self.scale,
+            weights=self.weights,
+            keys=keys,
+            al_key=np.ascontiguousarray(al_key, dtype=np.float64),
+            use_al=bool(use_al),
+            start_index=np.uint64(z0 * ny * nx),
+            labels=labels,
+            element_maps=emaps,
+            element_map_index=emap_index,
+            disc=disc,
+            tess=tess,
+            counts=counts,
         )
         counts = counts.sum(axis=0)
         counts[0] = labels.size - counts[1:].sum()
         return labels, counts, (None if geometry is None else tess.sum(axis=0)), prepared
 
-    def corrected(self, prepared, k: int, column: int | None = None) -> np.ndarray:
+    def corrected(self, prepared: PreparedChunk, k: int, column: int | None = None) -> np.ndarray:
         """Unsmoothed corrected gray values of output slice ``k`` (or one of its columns)."""
-        raw, first, _, cmaps, _, own = prepared[:6]
+        raw, first, cmaps, own = prepared.raw, prepared.first, prepared.cmaps, prepared.own_map
         if column is None:
             return raw[first + k].astype(np.float32) * np.float32(self.scale) + cmaps[own[k]]
         values = raw[first + k, :, column].astype(np.float32) * np.float32(self.scale)
         return values + cmaps[own[k], :, column]
 
-    def smoothed(self, prepared, k: int) -> np.ndarray:
+    def smoothed(self, prepared: PreparedChunk, k: int) -> np.ndarray:
         """Smoothed corrected gray values of output slice ``k`` (checks and pictures)."""
-        from pipeline.ct._preprocess import gaussian_smooth
-
-        raw, first, _, _, smaps, _, mix_index, mix_weight = prepared[:8]
+        raw, first, smaps = prepared.raw, prepared.first, prepared.smaps
+        mix_index, mix_weight = prepared.mix_index, prepared.mix_weight
         z = first + k
         lo, hi = max(z - self.halo, 0), min(z + self.halo + 1, raw.shape[0])
         block = raw[lo:hi].astype(np.float32) * np.float32(self.scale)
         out = gaussian_smooth(block, self.settings.smoothing_sigma_vox, keep=(z - lo, z - lo + 1))
         mixed = mix_weight[k, 0] * smaps[mix_index[k, 0]]
         return out[0] + mixed + mix_weight[k, 1] * smaps[mix_index[k, 1]]
+
+
+def label_and_write(
+    engine: ChunkEngine, z0, z1, keys, al_key, use_al, geometry, writer, pictures, keep=True
+):
+    """Label one chunk, write it and pick its picture slices (also run on dask workers).
+
+    Returns the chunk's label counts, its tessellation counts, the picked slices and (with
+    ``keep``) the labels themselves.
+    """
+    labels, counts, tess, prepared = engine.labels(z0, z1, keys, al_key, use_al, geometry)
+    if writer is not None:
+        writer.write(z0, labels)
+    picked = pictures.pick(engine, z0, labels, prepared)
+    return counts, tess, picked, (labels if keep else None)
 
 
 class ElementMaps:
@@ -706,7 +736,7 @@ class ElementMaps:
             z_mid = 0.5 * (run * self.run + min((run + 1) * self.run, nz) - 1)
             cy, cx = self.axis.at(z_mid)
             sy, sx = self.axis.slope_yx
-            m = _element_map(ny, nx, cy, cx, sy, sx, self.w, self.n_rings, self.n_sectors)
+            m = element_map(ny, nx, cy, cx, sy, sx, self.w, self.n_rings, self.n_sectors)
             if len(self._cache) >= 2:
                 self._cache.pop(min(self._cache))
             self._cache[run] = m.astype(np.int16)

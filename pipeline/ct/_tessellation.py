@@ -9,6 +9,7 @@ import numpy as np
 import xarray as xr
 
 from pipeline._errors import InputError
+from pipeline.ct._kernels import element_map
 
 PHASES = ("pore", "binder", "sucrose", "aluminium")
 """Phase names of labels 1 … 4 (DESIGN.md: 0 is outside the specimen)."""
@@ -117,31 +118,6 @@ def fit_axis(centroids: np.ndarray, *, max_iterations: int = 5) -> SpecimenAxis:
             break
         good = keep
     return SpecimenAxis((float(fit[0, 0]), float(fit[0, 1])), (float(fit[1, 0]), float(fit[1, 1])))
-
-
-@numba.njit(cache=True, parallel=True)
-def _element_map(ny, nx, cy, cx, sy, sx, ring_width, n_rings, n_sectors):
-    """Element index sector·n_rings + ring of every pixel of a slice (−1 beyond r_max)."""
-    out = np.empty((ny, nx), dtype=np.int32)
-    norm = 1.0 + sy * sy + sx * sx
-    two_pi = 2.0 * np.pi
-    for y in numba.prange(ny):
-        dy = y - cy
-        for x in range(nx):
-            dx = x - cx
-            # Perpendicular distance to the (tilted) axis line through (cy, cx) at this z.
-            along = sy * dy + sx * dx
-            r = np.sqrt(max(dy * dy + dx * dx - along * along / norm, 0.0))
-            ring = int(r / ring_width)
-            if ring >= n_rings:
-                out[y, x] = -1
-                continue
-            theta = np.arctan2(dy, dx)
-            if theta < 0.0:
-                theta += two_pi
-            sector = min(int(theta * n_sectors / two_pi), n_sectors - 1)
-            out[y, x] = sector * n_rings + ring
-    return out
 
 
 @numba.njit(cache=True, parallel=True)
@@ -307,15 +283,13 @@ class TessellationAccumulator:
                 np.max(np.abs(center - self._map_center)) > _MAP_TOLERANCE_VOX
             ):
                 self._map_center = center
-                self._map = _element_map(
+                self._map = element_map(
                     ny, nx, center[0], center[1], sy, sx, self.w, self.n_rings, self.n_sectors
                 )[None]
             return self._map
         return np.stack(
             [
-                _element_map(
-                    ny, nx, *self.axis.at(z), sy, sx, self.w, self.n_rings, self.n_sectors
-                )
+                element_map(ny, nx, *self.axis.at(z), sy, sx, self.w, self.n_rings, self.n_sectors)
                 for z in range(z0, z1)
             ]
         )

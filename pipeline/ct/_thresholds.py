@@ -24,29 +24,16 @@ import numpy as np
 import pandas as pd
 
 from pipeline._errors import InputError
+from pipeline.ct._kernels import splitmix
 
 _FRACTION_SUM_TOLERANCE = 1e-6
-
-# splitmix64 constants (Steele, Lea & Flood 2014): a bijective, well-mixing 64-bit hash.
-_SM_GAMMA = np.uint64(0x9E3779B97F4A7C15)
-_SM_M1 = np.uint64(0xBF58476D1CE4E5B9)
-_SM_M2 = np.uint64(0x94D049BB133111EB)
-
-
-@numba.njit(cache=True, inline="always")
-def _splitmix(i: np.uint64, salt: np.uint64) -> float:
-    x = i + salt * _SM_GAMMA + _SM_GAMMA
-    x = (x ^ (x >> np.uint64(30))) * _SM_M1
-    x = (x ^ (x >> np.uint64(27))) * _SM_M2
-    x = x ^ (x >> np.uint64(31))
-    return float(x >> np.uint64(11)) * (1.0 / 9007199254740992.0)
 
 
 @numba.njit(cache=True, parallel=True)
 def _tie_hash_kernel(start: np.uint64, n: int, salt: np.uint64) -> np.ndarray:
     out = np.empty(n, dtype=np.float64)
     for k in numba.prange(n):
-        out[k] = _splitmix(start + np.uint64(k), salt)
+        out[k] = splitmix(start + np.uint64(k), salt)
     return out
 
 
