@@ -9,6 +9,7 @@ in :mod:`mechanics.presets`.
 """
 
 from mechanics import calibration, material, presets, sensitivity
+from mechanics._errors import MechanicsError
 from mechanics._functions import damage_variable, deformation_measure, scale_function
 from mechanics._parameters import EndochronicParameters
 from mechanics._paths import cyclic_path, strain_path
@@ -20,6 +21,7 @@ __all__ = [
     "CalibrationResult",
     "CalibrationTest",
     "EndochronicParameters",
+    "MechanicsError",
     "UniaxialHistory",
     "calibrate",
     "calibration",

@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from mechanics._errors import MechanicsError
+
 _SCALARS = ("c", "s", "beta_c", "beta_s", "m", "p")
 _FIELDS = ("mu", "alpha", "branch_mu", "branch_alpha", "gamma", *_SCALARS, "damage")
 
@@ -18,23 +20,25 @@ def _vector(name: str, values: Iterable[float]) -> tuple[float, ...]:
     try:
         array = np.asarray(values, dtype=float)
     except (TypeError, ValueError) as error:
-        raise ValueError(f"{name}: expected a sequence of numbers, got {values!r}") from error
+        raise MechanicsError(f"{name}: expected a sequence of numbers, got {values!r}") from error
     if array.ndim != 1:
-        raise ValueError(f"{name}: expected a 1-D sequence of numbers, got shape {array.shape}")
+        raise MechanicsError(
+            f"{name}: expected a 1-D sequence of numbers, got shape {array.shape}"
+        )
     if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name}: every entry must be finite, got {array.tolist()}")
+        raise MechanicsError(f"{name}: every entry must be finite, got {array.tolist()}")
     return tuple(float(v) for v in array)
 
 
 def _matrix(name: str, rows: Iterable[Iterable[float]]) -> tuple[tuple[float, ...], ...]:
     rows = [_vector(f"{name}[{j}]", row) for j, row in enumerate(rows)]
     if len({len(row) for row in rows}) > 1:
-        raise ValueError(
+        raise MechanicsError(
             f"{name}: every branch must have the same number P of Ogden terms, "
             f"got lengths {[len(row) for row in rows]}"
         )
     if rows and not rows[0]:
-        raise ValueError(f"{name}: each branch needs at least one Ogden term (P >= 1)")
+        raise MechanicsError(f"{name}: each branch needs at least one Ogden term (P >= 1)")
     return tuple(rows)
 
 
@@ -42,9 +46,9 @@ def _scalar(name: str, value: float) -> float:
     try:
         number = float(value)
     except (TypeError, ValueError) as error:
-        raise ValueError(f"{name}: expected a number, got {value!r}") from error
+        raise MechanicsError(f"{name}: expected a number, got {value!r}") from error
     if not math.isfinite(number):
-        raise ValueError(f"{name}: expected a finite number, got {value!r}")
+        raise MechanicsError(f"{name}: expected a finite number, got {value!r}")
     return number
 
 
@@ -111,23 +115,23 @@ class EndochronicParameters:
         gamma = _vector("gamma", self.gamma)
         scalars = {name: _scalar(name, getattr(self, name)) for name in _SCALARS}
         if not isinstance(self.damage, bool | np.bool_):
-            raise ValueError(f"damage: expected True or False, got {self.damage!r}")
+            raise MechanicsError(f"damage: expected True or False, got {self.damage!r}")
 
         # Shapes: M elastic terms, N branches of P terms each, one gamma per branch.
         if len(mu) == 0 or len(mu) != len(alpha):
-            raise ValueError(
+            raise MechanicsError(
                 f"mu, alpha: expected two sequences of the same length M >= 1, "
                 f"got lengths {len(mu)} and {len(alpha)}"
             )
         shape_mu = (len(branch_mu), len(branch_mu[0]) if branch_mu else 0)
         shape_alpha = (len(branch_alpha), len(branch_alpha[0]) if branch_alpha else 0)
         if shape_mu != shape_alpha:
-            raise ValueError(
+            raise MechanicsError(
                 f"branch_mu, branch_alpha: expected the same N x P shape, "
                 f"got {shape_mu} and {shape_alpha}"
             )
         if len(gamma) != shape_mu[0]:
-            raise ValueError(
+            raise MechanicsError(
                 f"gamma: expected one value per endochronic branch (N = {shape_mu[0]}), "
                 f"got {len(gamma)}"
             )
@@ -135,21 +139,21 @@ class EndochronicParameters:
         # Stability and sign conditions of Ch. 5.2.
         for k, (mu_k, alpha_k) in enumerate(zip(mu, alpha, strict=True)):
             if not mu_k * alpha_k > 0.0:
-                raise ValueError(
+                raise MechanicsError(
                     f"mu, alpha: Ogden stability requires mu_k * alpha_k > 0 (Eq. 5.11), "
                     f"got mu[{k}] = {mu_k}, alpha[{k}] = {alpha_k}"
                 )
         for j, (row_mu, row_alpha) in enumerate(zip(branch_mu, branch_alpha, strict=True)):
             for i, (mu_ij, alpha_ij) in enumerate(zip(row_mu, row_alpha, strict=True)):
                 if not mu_ij * alpha_ij > 0.0:
-                    raise ValueError(
+                    raise MechanicsError(
                         f"branch_mu, branch_alpha: Ogden stability requires "
                         f"mu_ij * alpha_ij > 0 (Eq. 5.21), got branch_mu[{j}][{i}] = {mu_ij}, "
                         f"branch_alpha[{j}][{i}] = {alpha_ij}"
                     )
         for j, gamma_j in enumerate(gamma):
             if not gamma_j > 0.0:
-                raise ValueError(
+                raise MechanicsError(
                     f"gamma: expected gamma_j > 0 (Eq. 5.19), got gamma[{j}] = {gamma_j}"
                 )
         rules = {
@@ -162,7 +166,7 @@ class EndochronicParameters:
         }
         for name, (valid, rule) in rules.items():
             if not valid:
-                raise ValueError(f"{name}: expected {rule}, got {scalars[name]}")
+                raise MechanicsError(f"{name}: expected {rule}, got {scalars[name]}")
 
         for name, value in (
             ("mu", mu),
@@ -253,10 +257,10 @@ class EndochronicParameters:
         """
         unknown = sorted(set(data) - set(_FIELDS))
         if unknown:
-            raise ValueError(f"unknown parameter field(s) {unknown}; expected {list(_FIELDS)}")
+            raise MechanicsError(f"unknown parameter field(s) {unknown}; expected {list(_FIELDS)}")
         missing = [name for name in _FIELDS[:-1] if name not in data]
         if missing:
-            raise ValueError(f"missing parameter field(s) {missing}")
+            raise MechanicsError(f"missing parameter field(s) {missing}")
         return cls(**dict(data))
 
     def to_json(self, indent: int | None = 2) -> str:
@@ -269,9 +273,9 @@ class EndochronicParameters:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as error:
-            raise ValueError(f"parameters: invalid JSON ({error})") from error
+            raise MechanicsError(f"parameters: invalid JSON ({error})") from error
         if not isinstance(data, dict):
-            raise ValueError("parameters: expected a JSON object with one key per field")
+            raise MechanicsError("parameters: expected a JSON object with one key per field")
         return cls.from_dict(data)
 
     def to_vector(self) -> np.ndarray:
@@ -300,7 +304,7 @@ class EndochronicParameters:
         vector = np.asarray(vector, dtype=float)
         expected = 2 * M + 2 * P * N + N + 6
         if vector.shape != (expected,):
-            raise ValueError(
+            raise MechanicsError(
                 f"vector: expected {expected} values for M = {M}, N = {N}, P = {P}, "
                 f"got shape {vector.shape}"
             )

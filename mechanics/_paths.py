@@ -7,6 +7,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from mechanics._errors import MechanicsError
+
 
 def strain_path(levels: Sequence[float], step: float = 1e-4) -> np.ndarray:
     r"""Piecewise-linear nominal strain path from 0 through the given reversal levels.
@@ -33,10 +35,12 @@ def strain_path(levels: Sequence[float], step: float = 1e-4) -> np.ndarray:
     array([0. , 0.1, 0.2, 0.3, 0.2, 0.1])
     """
     if not (math.isfinite(step) and step > 0.0):
-        raise ValueError(f"step: expected a positive strain increment, got {step}")
+        raise MechanicsError(f"step: expected a positive strain increment, got {step}")
     levels = np.asarray(levels, dtype=float)
     if levels.ndim != 1 or not np.all(np.isfinite(levels)) or np.any(levels >= 1.0):
-        raise ValueError(f"levels: expected finite strain levels below 1, got {levels.tolist()}")
+        raise MechanicsError(
+            f"levels: expected finite strain levels below 1, got {levels.tolist()}"
+        )
     pieces = [np.zeros(1)]
     start = 0.0
     for level in levels:
@@ -74,10 +78,10 @@ def cyclic_path(
     (n,) ndarray of float64
     """
     if not (math.isfinite(strain_min) and strain_min < strain_max < 1.0):
-        raise ValueError(
+        raise MechanicsError(
             f"strain_min, strain_max: expected strain_min < strain_max < 1, "
             f"got {strain_min} and {strain_max}"
         )
     if int(n_cycles) != n_cycles or n_cycles < 1:
-        raise ValueError(f"n_cycles: expected a positive integer, got {n_cycles}")
+        raise MechanicsError(f"n_cycles: expected a positive integer, got {n_cycles}")
     return strain_path([strain_max, strain_min] * int(n_cycles), step)

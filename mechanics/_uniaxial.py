@@ -9,6 +9,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from mechanics._errors import MechanicsError
 from mechanics._kernel import HISTORY_ROWS, uniaxial_history, uniaxial_stress
 from mechanics._parameters import EndochronicParameters
 
@@ -50,16 +51,17 @@ class UniaxialHistory:
         return {name: getattr(self, name) for name in self.__dataclass_fields__}
 
 
-def _stretch(strain: ArrayLike) -> np.ndarray:
+def model_stretch(strain: ArrayLike) -> np.ndarray:
+    """Model stretch λ3 = 1 − ε of a checked 1-D path of nominal strains (Ch. 5.4.1)."""
     strain = np.asarray(strain, dtype=float)
     if strain.ndim != 1:
-        raise ValueError(
+        raise MechanicsError(
             f"strain: expected a 1-D array of nominal strains, got shape {strain.shape}"
         )
     if not np.all(np.isfinite(strain)):
-        raise ValueError("strain: every value must be finite")
+        raise MechanicsError("strain: every value must be finite")
     if strain.size and strain.max() >= 1.0:
-        raise ValueError(
+        raise MechanicsError(
             f"strain: nominal strain must stay below 1 (lambda_3 = 1 - strain > 0), "
             f"got max {strain.max()}"
         )
@@ -68,7 +70,7 @@ def _stretch(strain: ArrayLike) -> np.ndarray:
 
 def _elastic_start(initial_internal_stress: str) -> bool:
     if initial_internal_stress not in ("zero", "elastic"):
-        raise ValueError(
+        raise MechanicsError(
             f"initial_internal_stress: expected 'zero' or 'elastic', "
             f"got {initial_internal_stress!r}"
         )
@@ -156,7 +158,7 @@ def simulate_uniaxial(
     >>> from mechanics import presets, simulate_uniaxial, strain_path
     >>> stress = simulate_uniaxial(presets.load("85-15"), strain_path([0.16, 0.08, 0.16]))
     """
-    lam3 = _stretch(strain)
+    lam3 = model_stretch(strain)
     out = np.empty_like(lam3)
     uniaxial_stress(
         lam3,
@@ -194,7 +196,7 @@ def simulate_uniaxial_history(
         Arrays of length n; ``stress`` equals :func:`simulate_uniaxial` exactly.
     """
     strain = np.array(strain, dtype=float)
-    lam3 = _stretch(strain)
+    lam3 = model_stretch(strain)
     out = np.empty_like(lam3)
     history = np.empty((len(HISTORY_ROWS), lam3.size))
     uniaxial_history(

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
+from mechanics._errors import MechanicsError
 from mechanics._parameters import EndochronicParameters
 from mechanics._paths import cyclic_path, strain_path
 from mechanics._uniaxial import simulate_uniaxial
@@ -43,7 +44,7 @@ def perturbable(params: EndochronicParameters) -> list[str]:
 
 def _current(params: EndochronicParameters, name: str) -> float:
     if name not in perturbable(params):
-        raise ValueError(f"unknown parameter {name!r}; expected one of {perturbable(params)}")
+        raise MechanicsError(f"unknown parameter {name!r}; expected one of {perturbable(params)}")
     kind, _, index = name.rpartition("_") if name[-1].isdigit() else (name, "", "")
     if kind == "mu_i":
         return params.branch_moduli[int(index) - 1]
@@ -67,7 +68,9 @@ def _with(params: EndochronicParameters, values: dict[str, float]) -> Endochroni
         elif name in ("c", "s", "beta_c", "beta_s", "m", "p"):
             scalars[name] = value
         else:
-            raise ValueError(f"unknown parameter {name!r}; expected one of {perturbable(params)}")
+            raise MechanicsError(
+                f"unknown parameter {name!r}; expected one of {perturbable(params)}"
+            )
     return dataclasses.replace(params, branch_mu=branch_mu, gamma=gamma, **scalars)
 
 
@@ -154,7 +157,7 @@ def one_at_a_time(
         (Fig. 5.5).
     """
     if not 0.0 < relative_change < 1.0:
-        raise ValueError(f"relative_change: expected 0 < delta < 1, got {relative_change}")
+        raise MechanicsError(f"relative_change: expected 0 < delta < 1, got {relative_change}")
     names = list(names) if names is not None else perturbable(params)
     path = cyclic_path(strain_max, strain_min, n_cycles, step)
     peak_index = np.flatnonzero(np.isclose(path, strain_max, rtol=0.0, atol=1e-12))
@@ -234,9 +237,9 @@ def sobol_indices(
     from SALib.sample import sobol as sample
 
     if n_samples < 2 or n_samples & (n_samples - 1):
-        raise ValueError(f"n_samples: expected a power of 2, got {n_samples}")
+        raise MechanicsError(f"n_samples: expected a power of 2, got {n_samples}")
     if not 0.0 < relative_range < 1.0:
-        raise ValueError(f"relative_range: expected 0 < r < 1, got {relative_range}")
+        raise MechanicsError(f"relative_range: expected 0 < r < 1, got {relative_range}")
     names = list(names) if names is not None else perturbable(params)
     bounds = []
     for name in names:

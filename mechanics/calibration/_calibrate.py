@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike
 
+from mechanics._errors import MechanicsError
 from mechanics.calibration._data import CalibrationTest, as_test
 from mechanics.calibration._objective import Objective
 from mechanics.calibration._result import CalibrationResult
@@ -172,7 +173,7 @@ def calibrate(
     began = time.perf_counter()
     tests = [as_test(test, i) for i, test in enumerate(tests)]
     if not tests:
-        raise ValueError("tests: expected at least one test")
+        raise MechanicsError("tests: expected at least one test")
     if isinstance(bounds, Mapping):
         bounds = CalibrationBounds.from_dict(bounds)
     space = ParameterSpace(
@@ -187,13 +188,13 @@ def calibrate(
         bounds=bounds or CalibrationBounds(),
     )
     if strategy not in ("multistart", "evolution"):
-        raise ValueError(f"strategy: expected 'multistart' or 'evolution', got {strategy!r}")
+        raise MechanicsError(f"strategy: expected 'multistart' or 'evolution', got {strategy!r}")
     for name, value in (("n_starts", n_starts), ("max_nfev", max_nfev),
                         ("batch_size", batch_size), ("refine_nfev", refine_nfev)):  # fmt: skip
         if int(value) != value or value < 1:
-            raise ValueError(f"{name}: expected a positive integer, got {value}")
+            raise MechanicsError(f"{name}: expected a positive integer, got {value}")
     if initial_internal_stress not in ("zero", "elastic"):
-        raise ValueError(
+        raise MechanicsError(
             f"initial_internal_stress: expected 'zero' or 'elastic', "
             f"got {initial_internal_stress!r}"
         )

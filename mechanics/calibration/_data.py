@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
+from mechanics._errors import MechanicsError
+
 
 @dataclass(frozen=True)
 class CalibrationTest:
@@ -46,18 +48,18 @@ class CalibrationTest:
         stress = np.ascontiguousarray(self.stress, dtype=float)
         label = self.name or "test"
         if strain.ndim != 1 or strain.shape != stress.shape:
-            raise ValueError(
+            raise MechanicsError(
                 f"{label}: strain and stress must be 1-D arrays of the same length, "
                 f"got shapes {strain.shape} and {stress.shape}"
             )
         if strain.size < 2:
-            raise ValueError(f"{label}: need at least 2 points, got {strain.size}")
+            raise MechanicsError(f"{label}: need at least 2 points, got {strain.size}")
         if not (np.all(np.isfinite(strain)) and np.all(np.isfinite(stress))):
-            raise ValueError(f"{label}: strain and stress must be finite")
+            raise MechanicsError(f"{label}: strain and stress must be finite")
         if strain.max() >= 1.0:
-            raise ValueError(f"{label}: nominal strain must stay below 1, got {strain.max()}")
+            raise MechanicsError(f"{label}: nominal strain must stay below 1, got {strain.max()}")
         if not (math.isfinite(self.weight) and self.weight > 0.0):
-            raise ValueError(f"{label}: weight must be a positive number, got {self.weight}")
+            raise MechanicsError(f"{label}: weight must be a positive number, got {self.weight}")
         strain.flags.writeable = False
         stress.flags.writeable = False
         object.__setattr__(self, "strain", strain)
@@ -84,7 +86,7 @@ def as_test(test: CalibrationTest | Sequence[ArrayLike], index: int) -> Calibrat
     try:
         strain, stress = test
     except (TypeError, ValueError) as error:
-        raise ValueError(
+        raise MechanicsError(
             f"tests[{index}]: expected a CalibrationTest or a (strain, stress) pair"
         ) from error
     return CalibrationTest(strain, stress, name=f"test_{index + 1}")
@@ -120,7 +122,7 @@ def decimate(strain: ArrayLike, strain_step: float) -> np.ndarray:
     """
     strain = np.asarray(strain, dtype=float)
     if not (math.isfinite(strain_step) and strain_step > 0.0):
-        raise ValueError(f"strain_step: expected a positive strain spacing, got {strain_step}")
+        raise MechanicsError(f"strain_step: expected a positive strain spacing, got {strain_step}")
     n = strain.size
     if n <= 2:
         return np.arange(n)

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from mechanics._errors import MechanicsError
 from mechanics.calibration._calibrate import calibrate
 from mechanics.calibration._data import CalibrationTest
 from mechanics.calibration._result import CalibrationResult
@@ -32,7 +33,7 @@ def ogden_test(
     """
     stretch = np.asarray(stretch, dtype=float)
     if np.any(stretch <= 0.0):
-        raise ValueError("stretch: every stretch must be positive")
+        raise MechanicsError("stretch: every stretch must be positive")
     return CalibrationTest(
         1.0 - stretch, -np.asarray(nominal_stress, dtype=float), weight, name, "ogden"
     )

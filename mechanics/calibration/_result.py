@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike
 
+from mechanics._errors import MechanicsError
 from mechanics._kernel import uniaxial_stress
 from mechanics._parameters import EndochronicParameters
 from mechanics.calibration._objective import model_strain
@@ -182,9 +183,9 @@ class CalibrationResult:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as error:
-            raise ValueError(f"calibration result: invalid JSON ({error})") from error
+            raise MechanicsError(f"calibration result: invalid JSON ({error})") from error
         if not isinstance(data, dict) or data.get("format") != FORMAT:
-            raise ValueError(f"calibration result: expected a document of format {FORMAT!r}")
+            raise MechanicsError(f"calibration result: expected a document of format {FORMAT!r}")
         names = data["correlation"]["names"]
         matrix = np.array(data["correlation"]["matrix"], dtype=float).reshape(
             len(names), len(names)

@@ -28,6 +28,7 @@ from typing import Any
 import lmfit
 import numpy as np
 
+from mechanics._errors import MechanicsError
 from mechanics._parameters import EndochronicParameters
 
 # Values of parameters that have no effect (scale function when N = 0, damage when off).
@@ -82,10 +83,10 @@ class CalibrationBounds:
             floor = minimum.get(name, 0.0)
             strict = name not in ("s", "saturation", "strain_offset")
             if not (math.isfinite(low) and math.isfinite(high) and low < high):
-                raise ValueError(f"bounds.{name}: expected finite low < high, got {low, high}")
+                raise MechanicsError(f"bounds.{name}: expected finite low < high, got {low, high}")
             if low < floor or (strict and low <= floor):
                 relation = ">" if strict else ">="
-                raise ValueError(f"bounds.{name}: lower bound must be {relation} {floor}")
+                raise MechanicsError(f"bounds.{name}: lower bound must be {relation} {floor}")
             object.__setattr__(self, name, (low, high))
 
     def to_dict(self) -> dict[str, list[float]]:
@@ -97,7 +98,7 @@ class CalibrationBounds:
         """Bounds from a (partial) dict as written by :meth:`to_dict`."""
         unknown = sorted(set(data) - set(cls.__dataclass_fields__))
         if unknown:
-            raise ValueError(f"bounds: unknown field(s) {unknown}")
+            raise MechanicsError(f"bounds: unknown field(s) {unknown}")
         return cls(**{name: tuple(value) for name, value in data.items()})
 
 
@@ -145,11 +146,11 @@ class ParameterSpace:
 
     def __post_init__(self) -> None:
         if int(self.M) != self.M or self.M < 1:
-            raise ValueError(f"n_ogden: expected an integer M >= 1, got {self.M}")
+            raise MechanicsError(f"n_ogden: expected an integer M >= 1, got {self.M}")
         if int(self.N) != self.N or self.N < 0:
-            raise ValueError(f"n_branches: expected an integer N >= 0, got {self.N}")
+            raise MechanicsError(f"n_branches: expected an integer N >= 0, got {self.N}")
         if int(self.P) != self.P or (self.N > 0 and self.P < 1):
-            raise ValueError(f"n_branch_terms: expected an integer P >= 1, got {self.P}")
+            raise MechanicsError(f"n_branch_terms: expected an integer P >= 1, got {self.P}")
         P = self.P if self.N else 0
         object.__setattr__(self, "P", int(P))
         signs = tuple(self.alpha_signs) or (1,) * self.M
@@ -157,16 +158,16 @@ class ParameterSpace:
             ((1,) * P,) * self.N
         )
         if len(signs) != self.M or any(v not in (1, -1) for v in signs):
-            raise ValueError(f"alpha_signs: expected {self.M} values of +1 or -1, got {signs}")
+            raise MechanicsError(f"alpha_signs: expected {self.M} values of +1 or -1, got {signs}")
         if len(branch_signs) != self.N or any(
             len(row) != P or any(v not in (1, -1) for v in row) for row in branch_signs
         ):
-            raise ValueError(
+            raise MechanicsError(
                 f"branch_alpha_signs: expected {self.N} rows of {P} values of +1 or -1, "
                 f"got {branch_signs}"
             )
         if not self.fit_offset and not (0.0 <= self.strain_offset < 1.0):
-            raise ValueError(
+            raise MechanicsError(
                 f"strain_offset: expected 0 <= strain_offset < 1, got {self.strain_offset}"
             )
         object.__setattr__(self, "alpha_signs", signs)
@@ -313,7 +314,7 @@ class ParameterSpace:
             do not match this space.
         """
         if (params.M, params.N, params.P) != (self.M, self.N, self.P):
-            raise ValueError(
+            raise MechanicsError(
                 f"parameters: expected M, N, P = {self.M, self.N, self.P}, "
                 f"got {params.M, params.N, params.P}"
             )
@@ -322,10 +323,10 @@ class ParameterSpace:
         if np.any(np.sign(alpha) != self.alpha_signs) or np.any(
             np.sign(alpha_b) != np.ravel(self.branch_alpha_signs)
         ):
-            raise ValueError("parameters: the signs of alpha differ from those of this space")
+            raise MechanicsError("parameters: the signs of alpha differ from those of this space")
         gamma = np.array(params.gamma)
         if np.any(np.diff(gamma) < 0):
-            raise ValueError(f"parameters: gamma must increase with j, got {gamma.tolist()}")
+            raise MechanicsError(f"parameters: gamma must increase with j, got {gamma.tolist()}")
         G = np.array(params.mu) * alpha / 2.0
         Gb = np.ravel(params.branch_mu) * alpha_b / 2.0
         low, high = np.log10(self.bounds.gamma)

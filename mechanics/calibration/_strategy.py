@@ -14,6 +14,7 @@ import numpy as np
 from scipy.optimize import differential_evolution
 from scipy.stats import qmc
 
+from mechanics._errors import MechanicsError
 from mechanics.calibration._blas import single_threaded_blas
 from mechanics.calibration._objective import Objective
 
@@ -174,7 +175,7 @@ def resolve_workers(workers: int | None) -> int:
     if workers is None:
         return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
     if int(workers) != workers or workers < 1:
-        raise ValueError(f"workers: expected a positive integer or None, got {workers}")
+        raise MechanicsError(f"workers: expected a positive integer or None, got {workers}")
     return int(workers)
 
 

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from mechanics._errors import MechanicsError
+
 __all__ = ["IncrementError", "SpecimenError"]
 
 
-class SpecimenError(ValueError):
+class SpecimenError(MechanicsError):
     """Bad input to the specimen model: the message names the field and what was expected."""
 
 

@@ -30,10 +30,10 @@ from numba import njit, prange
 from mechanics._kernel import solve_intrinsic_time_increment
 from mechanics.material._spectral import eigh3, matrix_function
 from mechanics.material._tangent import (
-    _IA,
-    _IB,
-    _SQRT2,
-    _W,
+    MANDEL_I,
+    MANDEL_J,
+    MANDEL_WEIGHTS,
+    SQRT2,
     consistent_tangent,
     tangent_work,
 )
@@ -113,7 +113,7 @@ def _rotate(Q, X, out, to_eigen):
 @njit(**_JIT)
 def _mandel(X, v):
     for I in range(6):
-        v[I] = _W[I] * X[_IA[I], _IB[I]]
+        v[I] = MANDEL_WEIGHTS[I] * X[MANDEL_I[I], MANDEL_J[I]]
 
 
 @njit(**_JIT)
@@ -297,9 +297,9 @@ def _update_point(
                         g[a, b] += f1[a, b] - rh * f1[a, b] * f1[a, b]
                 # -(2/mu_j) D^2 f_j[Y_j, X] for each Mandel basis tensor X.
                 for K in range(6):
-                    ck, dk = _IA[K], _IB[K]
+                    ck, dk = MANDEL_I[K], MANDEL_J[K]
                     for I in range(6):
-                        a, b = _IA[I], _IB[I]
+                        a, b = MANDEL_I[I], MANDEL_J[I]
                         if K < 3:
                             zab = 0.0
                             if b == ck:
@@ -316,16 +316,16 @@ def _update_point(
                                 zab += f2[a, dk, b] * Ye[dk, b]
                             if a == dk:
                                 zab += f2[a, ck, b] * Ye[ck, b]
-                            zab /= _SQRT2
-                        M[I, K] -= 2.0 * inv_mu[j] * _W[I] * zab
+                            zab /= SQRT2
+                        M[I, K] -= 2.0 * inv_mu[j] * MANDEL_WEIGHTS[I] * zab
                 # Through Delta z: dY = ... + (S~_n + S~_n+1)/(1 + h) dh, dh = d(dz)/2 gamma,
                 # d(dz) = (Delta C-bar : dC-bar) / (slope |Delta C-bar|).
                 if dC > 0.0:
                     _rotate(Q, Y, X, True)
                     coef = 2.0 * inv_mu[j] * inv_2gamma[j] / ((1.0 + h) * slope * dC)
                     for I in range(6):
-                        a, b = _IA[I], _IB[I]
-                        uI = _W[I] * f1[a, b] * X[a, b]
+                        a, b = MANDEL_I[I], MANDEL_J[I]
+                        uI = MANDEL_WEIGHTS[I] * f1[a, b] * X[a, b]
                         for K in range(6):
                             M[I, K] -= coef * uI * v6b[K]
         else:

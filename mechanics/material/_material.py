@@ -7,6 +7,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from mechanics._errors import MechanicsError
 from mechanics._parameters import EndochronicParameters
 from mechanics.material import _kernel
 from mechanics.material._spectral import exponents
@@ -20,8 +21,8 @@ DamageMeasure = Literal["isochoric", "total"]
 DEFAULT_BULK_FACTOR = 1000.0
 
 
-class MaterialError(ValueError):
-    """Bad input to, or a failed update of, the 3D material (a ``ValueError``)."""
+class MaterialError(MechanicsError):
+    """Bad input to, or a failed update of, the 3D material (a :class:`MechanicsError`)."""
 
 
 class EndochronicDamage:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mechanics._errors import MechanicsError
 from mechanics.material._material import EndochronicDamage
 
 _I = np.eye(3)
@@ -108,7 +109,7 @@ def update_numpy(material: EndochronicDamage, F: np.ndarray, state: np.ndarray):
     """The thesis-consistent update of ``material`` (``form="consistent"``) with NumPy:
     the same inputs and outputs as :meth:`EndochronicDamage.update` with its tangent."""
     if material.form != "consistent":
-        raise ValueError("update_numpy implements the thesis-consistent form only")
+        raise MechanicsError("update_numpy implements the thesis-consistent form only")
     par = material.parameters
     kappa = material.bulk_modulus
     F = np.asarray(F, dtype=float)

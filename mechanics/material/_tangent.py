@@ -15,11 +15,11 @@ import math
 import numpy as np
 from numba import njit
 
-_SQRT2 = math.sqrt(2.0)
+SQRT2 = math.sqrt(2.0)
 # Mandel order of the symmetric index pairs, and the weights 1 or sqrt(2).
-_IA = np.array([0, 1, 2, 1, 0, 0])
-_IB = np.array([0, 1, 2, 2, 2, 1])
-_W = np.array([1.0, 1.0, 1.0, _SQRT2, _SQRT2, _SQRT2])
+MANDEL_I = np.array([0, 1, 2, 1, 0, 0])
+MANDEL_J = np.array([0, 1, 2, 2, 2, 1])
+MANDEL_WEIGHTS = np.array([1.0, 1.0, 1.0, SQRT2, SQRT2, SQRT2])
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract"}}
 
 
@@ -46,7 +46,7 @@ def consistent_tangent(
     inv3 = 1.0 / 3.0
     # Elementwise part 2 g of the fictitious tangent.
     for I in range(6):
-        M[I, I] += 2.0 * g[_IA[I], _IB[I]]
+        M[I, I] += 2.0 * g[MANDEL_I[I], MANDEL_J[I]]
     ci, cc, siso, s0, rowc, colc, Ct, G, T1, T2 = w2
     # Eigenbasis vectors (Mandel; C-bar and its inverse are diagonal there).
     for I in range(6):
@@ -58,11 +58,11 @@ def consistent_tangent(
         ci[a] = 1.0 / cv[a]
         cc[a] = cv[a]
     for I in range(6):
-        a, b = _IA[I], _IB[I]
+        a, b = MANDEL_I[I], MANDEL_J[I]
         value = j23 * A[a, b]
         if a == b:
             value -= j23 * inv3 * trA / cv[a]
-        siso[I] = _W[I] * value
+        siso[I] = MANDEL_WEIGHTS[I] * value
         s0[I] = siso[I] + (J * pvol * j23 / cv[a] if a == b else 0.0)
     # P : M : P^T = M - 1/3 ci (cc^T M) - 1/3 (M cc) ci^T + 1/9 (cc^T M cc) ci ci^T
     for K in range(6):
@@ -86,7 +86,7 @@ def consistent_tangent(
             # (2/3) tr(A) P-tilde, P-tilde = J^(-4/3) (C-bar^-1 (.) C-bar^-1 - 1/3 ci ci)
             odot = 0.0
             if I == K:
-                odot = ci[_IA[I]] * ci[_IB[I]]
+                odot = ci[MANDEL_I[I]] * ci[MANDEL_J[I]]
             value += (2.0 / 3.0) * trA * j43 * (odot - inv3 * ci[I] * ci[K])
             value -= (2.0 / 3.0) * Cinv_scale * (ci[I] * siso[K] + siso[I] * ci[K])
             # Volumetric: J p~ C^-1 x C^-1 - 2 J p C^-1 (.) C^-1.
@@ -101,10 +101,10 @@ def consistent_tangent(
             Ct[I, K] = value
     # Mandel -> full components in the eigenbasis: T[a, c, b, d] = C_acbd.
     for I in range(6):
-        a, c = _IA[I], _IB[I]
+        a, c = MANDEL_I[I], MANDEL_J[I]
         for K in range(6):
-            b, d = _IA[K], _IB[K]
-            value = Ct[I, K] / (_W[I] * _W[K])
+            b, d = MANDEL_I[K], MANDEL_J[K]
+            value = Ct[I, K] / (MANDEL_WEIGHTS[I] * MANDEL_WEIGHTS[K])
             T[a, c, b, d] = value
             T[c, a, b, d] = value
             T[a, c, d, b] = value

@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike
 
 from mechanics._kernel import solve_intrinsic_time_increment
 from mechanics._parameters import EndochronicParameters
-from mechanics._uniaxial import _stretch
+from mechanics._uniaxial import model_stretch
 from mechanics.material._material import EndochronicDamage, MaterialError
 
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract"}}
@@ -46,7 +46,7 @@ def homogeneous_uniaxial(
     (n,) ndarray
         Nominal stress :math:`\sigma = -P_{33}`, MPa, compression positive.
     """
-    lam3 = _stretch(strain)
+    lam3 = model_stretch(strain)
     state = material.initial_state(1)
     out = np.empty_like(lam3)
     lam1 = 1.0
@@ -128,7 +128,7 @@ def literal_uniaxial(params: EndochronicParameters, strain: ArrayLike) -> np.nda
     the pressure of :math:`S_{11} = 0` gives
     :math:`\sigma = (1 - D)(X_1\lambda_3^{-2} - \lambda_3 X_3)`.
     """
-    lam3 = _stretch(strain)
+    lam3 = model_stretch(strain)
     out = np.empty_like(lam3)
     N, P = params.N, params.P
     _literal_integrate(

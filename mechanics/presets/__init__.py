@@ -18,12 +18,13 @@ from functools import cache
 from importlib import resources
 from typing import Any
 
+from mechanics._errors import MechanicsError
 from mechanics._parameters import EndochronicParameters
 
 __all__ = ["UnknownPresetError", "load", "metadata", "names", "strain_offset"]
 
 
-class UnknownPresetError(KeyError, ValueError):
+class UnknownPresetError(KeyError, MechanicsError):
     """No preset of that name; the message lists the available names."""
 
     def __str__(self) -> str:
