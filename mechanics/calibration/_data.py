@@ -92,6 +92,20 @@ def as_test(test: CalibrationTest | Sequence[ArrayLike], index: int) -> Calibrat
     return CalibrationTest(strain, stress, name=f"test_{index + 1}")
 
 
+def as_tests(tests: Sequence[CalibrationTest | Sequence[ArrayLike]]) -> list[CalibrationTest]:
+    """The data stage of a calibration: the tests as :class:`CalibrationTest`, at least one.
+
+    Raises
+    ------
+    MechanicsError
+        For no tests, or an entry that is neither a test nor a ``(strain, stress)`` pair.
+    """
+    tests = [as_test(test, i) for i, test in enumerate(tests)]
+    if not tests:
+        raise MechanicsError("tests: expected at least one test")
+    return tests
+
+
 def decimate(strain: ArrayLike, strain_step: float) -> np.ndarray:
     r"""Indices of a strain path thinned to about one point per ``strain_step`` of travel.
 

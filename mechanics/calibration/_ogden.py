@@ -74,7 +74,8 @@ def fit_ogden(
     .. math:: P = \sum_{k=1}^M \mu_k \left(\lambda^{\alpha_k - 1}
               - \lambda^{-\alpha_k/2 - 1}\right)
     """
-    options.setdefault("n_starts", 8)
+    if "search" not in options:
+        options.setdefault("n_starts", 8)
     return calibrate(
         tests,
         n_ogden=n_ogden,

@@ -112,19 +112,26 @@ class ParameterSpace:
 
     Parameters
     ----------
-    M, N, P : int
-        Ogden terms of the elastic branch, endochronic branches, terms per branch.
-    damage : bool
-        Whether the damage parameters :math:`m, p` are fitted (otherwise inert).
-    fit_offset : bool
-        Whether :math:`\epsilon_o` is fitted; otherwise fixed at ``strain_offset``.
-    strain_offset : float
+    M, N, P : int, default 1, 3, 1
+        Ogden terms of the elastic branch, endochronic branches, terms per branch
+        (``n_ogden``, ``n_branches``, ``n_branch_terms`` of :func:`mechanics.calibrate`).
+        ``N = 0`` with ``damage=False`` is a pure Ogden material.
+    damage : bool, default True
+        Whether the damage parameters :math:`m, p` of Eq. 5.13 are fitted (otherwise
+        inert).
+    fit_offset : bool, default True
+        Whether the machine–specimen mismatch offset :math:`\epsilon_o` is fitted (model
+        strain :math:`\varepsilon - \epsilon_o`, stress 0 below :math:`\epsilon_o`);
+        otherwise it is fixed at ``strain_offset``.
+    strain_offset : float, default 0.0
         Value of :math:`\epsilon_o` when it is not fitted.
-    alpha_signs : (M,) sequence of {+1, -1}
-        Sign of :math:`\alpha_k` per elastic term.
-    branch_alpha_signs : (N, P) sequence of {+1, -1}
-        Sign of :math:`\alpha_{ij}` per branch term.
-    bounds : CalibrationBounds
+    alpha_signs : (M,) sequence of {+1, -1}, optional
+        Sign of :math:`\alpha_k` per elastic term (default +1).
+    branch_alpha_signs : (N, P) sequence of {+1, -1}, optional
+        Sign of :math:`\alpha_{ij}` per branch term (default +1).
+    bounds : CalibrationBounds or dict, optional
+        Bounds (defaults: :class:`CalibrationBounds`; a dict as
+        :meth:`CalibrationBounds.from_dict` reads it).
 
     Notes
     -----
@@ -134,9 +141,9 @@ class ParameterSpace:
     ``strain_offset`` (when fitted). See the module docstring for the maps.
     """
 
-    M: int
-    N: int
-    P: int
+    M: int = 1
+    N: int = 3
+    P: int = 1
     damage: bool = True
     fit_offset: bool = True
     strain_offset: float = 0.0
@@ -145,6 +152,10 @@ class ParameterSpace:
     bounds: CalibrationBounds = field(default_factory=CalibrationBounds)
 
     def __post_init__(self) -> None:
+        if self.bounds is None:
+            object.__setattr__(self, "bounds", CalibrationBounds())
+        elif isinstance(self.bounds, Mapping):
+            object.__setattr__(self, "bounds", CalibrationBounds.from_dict(self.bounds))
         if int(self.M) != self.M or self.M < 1:
             raise MechanicsError(f"n_ogden: expected an integer M >= 1, got {self.M}")
         if int(self.N) != self.N or self.N < 0:
@@ -153,8 +164,8 @@ class ParameterSpace:
             raise MechanicsError(f"n_branch_terms: expected an integer P >= 1, got {self.P}")
         P = self.P if self.N else 0
         object.__setattr__(self, "P", int(P))
-        signs = tuple(self.alpha_signs) or (1,) * self.M
-        branch_signs = tuple(tuple(row) for row in self.branch_alpha_signs) or (
+        signs = tuple(self.alpha_signs or ()) or (1,) * self.M
+        branch_signs = tuple(tuple(row) for row in (self.branch_alpha_signs or ())) or (
             ((1,) * P,) * self.N
         )
         if len(signs) != self.M or any(v not in (1, -1) for v in signs):

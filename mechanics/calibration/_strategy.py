@@ -1,5 +1,6 @@
 """Global strategies on top of lmfit: multi-start trust-region reflective and
-differential evolution, deterministic by seed, parallel over processes."""
+differential evolution, deterministic by seed, parallel over processes; the global-search
+and refinement stages of :func:`mechanics.calibrate`."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Any
 
 import lmfit
 import numpy as np
@@ -17,6 +19,7 @@ from scipy.stats import qmc
 from mechanics._errors import MechanicsError
 from mechanics.calibration._blas import single_threaded_blas
 from mechanics.calibration._objective import Objective
+from mechanics.calibration._options import Refinement, SearchStrategy
 
 
 @dataclass(frozen=True)
@@ -263,3 +266,113 @@ def global_evolution(
         )
     bar.close()
     return np.asarray(result.x), int(result.nfev)
+
+
+# -- stages of a calibration ----------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StageOutcome:
+    """What a stage of :func:`mechanics.calibrate` found.
+
+    Attributes
+    ----------
+    fits : list of LocalFit
+        The global search's candidates, best first (ties by start), or the refined
+        optima in the order they were chosen.
+    rows : list of dict
+        One row of :attr:`CalibrationResult.starts` per local run (or evolution).
+    evaluations : int
+        Model evaluations of the stage.
+    """
+
+    fits: list[LocalFit]
+    rows: list[dict[str, Any]]
+    evaluations: int
+
+
+def _row(fit: LocalFit, stage: str) -> dict[str, Any]:
+    return {
+        "start": fit.start,
+        "stage": stage,
+        "rmse_MPa": float(np.sqrt(fit.mse)),
+        "nfev": fit.nfev,
+        "success": fit.success,
+    }
+
+
+def global_search(
+    objective: Objective, search: SearchStrategy, *, workers: int, progress: bool
+) -> StageOutcome:
+    """Global stage: the multi-start or the differential evolution on ``objective``.
+
+    ``objective`` holds the (possibly decimated) tests. The candidates are sorted by MSE,
+    ties by start index.
+    """
+    if search.strategy == "multistart":
+        fits = multi_start(
+            objective,
+            n_starts=search.n_starts,
+            seed=search.seed,
+            max_nfev=search.max_nfev,
+            tolerance=search.tolerance,
+            batch_size=search.batch_size,
+            n_agree=search.n_agree,
+            agree_rtol=(1.0 + search.agree_rtol) ** 2 - 1.0,
+            workers=workers,
+            progress=progress,
+            separable=search.separable,
+        )
+        evaluations = sum(f.nfev + 2 for f in fits)  # + projection and final MSE
+        candidates = sorted(fits, key=lambda f: (f.mse, f.start))
+        return StageOutcome(candidates, [_row(f, "start") for f in fits], evaluations)
+    x_best, nfev = global_evolution(
+        objective,
+        seed=search.seed,
+        max_iterations=search.evolution_iterations,
+        population=search.evolution_population,
+        workers=workers,
+        progress=progress,
+    )
+    mse = objective.mse(x_best)
+    best = LocalFit(-1, x_best, x_best, mse, nfev, True, "evolution")
+    return StageOutcome([best], [_row(best, "evolution")], nfev)
+
+
+def _refine_task(task: tuple[Objective, np.ndarray, int, float]) -> LocalFit:
+    objective, x0, max_nfev, tolerance = task
+    return local_fit(
+        objective,
+        x0,
+        start=-1,
+        max_nfev=max_nfev,
+        tolerance=tolerance,
+        project=False,
+        expressions=True,
+    )
+
+
+def refine_optima(
+    objective: Objective,
+    candidates: Sequence[LocalFit],
+    refinement: Refinement,
+    *,
+    tolerance: float,
+    workers: int,
+) -> StageOutcome:
+    """Refinement stage: local fits on the full tests from the best distinct candidates.
+
+    The ``n_refine`` best candidates whose MSE differ by more than 1e-6 relative are
+    refined (from their optimum, no modulus projection), in parallel.
+    """
+    chosen: list[LocalFit] = []
+    for fit in candidates:
+        if all(abs(fit.mse - c.mse) > 1e-6 * c.mse for c in chosen):
+            chosen.append(fit)
+        if len(chosen) == max(refinement.n_refine, 1):
+            break
+    tasks = [(objective, c.x, refinement.refine_nfev, tolerance) for c in chosen]
+    with executor(objective, min(workers, len(tasks))) as pool:
+        refined = list(pool.map(_refine_task, tasks))
+    evaluations = sum(f.nfev + 1 for f in refined)
+    return StageOutcome(refined, [_row(f, "refine") for f in refined], evaluations)

@@ -3,6 +3,7 @@ r"""How far to trust a calibration: standard errors, correlations, per-test metr
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -174,3 +175,53 @@ def per_test_metrics(objective: Objective, x: np.ndarray) -> pd.DataFrame:
             }
         )
     return pd.DataFrame(rows)
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """The uncertainty stage of :func:`mechanics.calibrate` at the optimum.
+
+    Attributes
+    ----------
+    names : list of str
+        The model parameters and the derived quantities (:func:`quantities`).
+    stderr : (len(names),) ndarray
+        Their standard errors.
+    correlation : (n_model, n_model) ndarray
+        Correlation matrix of the model parameters.
+    warnings : list of str
+        Parameters the data do not identify (:func:`identifiability_warnings`).
+    evaluations : int
+        Model evaluations of the stage (the Jacobian's).
+    """
+
+    names: list[str]
+    stderr: np.ndarray
+    correlation: np.ndarray
+    warnings: list[str]
+    evaluations: int
+
+
+def uncertainty(objective: Objective, x: np.ndarray) -> Uncertainty:
+    """Covariance from the Jacobian at the optimum ``x``, propagated to the model parameters.
+
+    A free variable within 1e-6 of the width of its bounds from a bound is reported as
+    ending at the bound, except the moduli and the ``|alpha|`` (their bounds are wide
+    and not physical limits).
+    """
+    space = objective.space
+    cov_free, _, _, _ = covariance(objective, x)
+    evaluations = 2 * space.size + 1
+    names, values, stderr_all, corr = parameter_statistics(space, x, cov_free)
+    n_model = len(space.model_names)
+    std = stderr_all[:n_model]
+    low, high = space.free_bounds()
+    span = high - low
+    at_bound = [
+        name
+        for name, value, lo, hi, width in zip(space.free_names, x, low, high, span, strict=True)
+        if not name.startswith(("a", "lg_G"))
+        and (value - lo < 1e-6 * width or hi - value < 1e-6 * width)
+    ]
+    messages = identifiability_warnings(space.model_names, values[:n_model], std, corr, at_bound)
+    return Uncertainty(names, stderr_all, corr, messages, evaluations)

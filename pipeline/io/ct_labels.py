@@ -44,9 +44,9 @@ class ZarrLabelWriter:
     from a multiple of 32, or the last slices) are encoded here, tile by tile, with the
     array's own Blosc settings (numcodecs, the library zarr's ``BloscCodec`` calls) on
     two threads and stored under the array's chunk keys. zarr's own ``__setitem__``
-    gives the same files but spends 3–4 ns per voxel in its asyncio codec pipeline, 3×
-    the compression itself, and would be a fifth of a full-scan pass. Other slabs go
-    through ``__setitem__``. The tests read every chunk back with ``zarr.open_array``.
+    gives the same files, but its asyncio codec pipeline costs several times the
+    compression itself. Other slabs go through ``__setitem__``. The tests read every
+    chunk back with ``zarr.open_array``.
     """
 
     _CODEC = {"cname": "zstd", "clevel": 1, "shuffle": "bitshuffle"}

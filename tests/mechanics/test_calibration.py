@@ -12,6 +12,7 @@ from mechanics import (
     CalibrationResult,
     CalibrationTest,
     EndochronicParameters,
+    MechanicsError,
     calibrate,
     cyclic_path,
     presets,
@@ -22,6 +23,8 @@ from mechanics.calibration import (
     CalibrationBounds,
     Objective,
     ParameterSpace,
+    Refinement,
+    SearchStrategy,
     decimate,
     fit_ogden,
     model_strain,
@@ -308,3 +311,44 @@ def test_differential_evolution_is_deterministic_and_refined():
     stages = list(one.starts["stage"])
     assert stages == ["evolution", "refine"]
     assert one.starts["rmse_MPa"].iloc[1] <= one.starts["rmse_MPa"].iloc[0]
+
+
+def test_option_groups_are_the_keyword_call():
+    _, tests, _ = _small_problem(noise=0.01, seed=1)
+    keywords = calibrate(
+        tests, n_branches=1, fit_offset=False, strain_offset=0.01, bounds={"gamma": (1e-3, 0.5)},
+        seed=5, n_starts=2, batch_size=2, max_nfev=150, strain_step=3e-3, n_refine=1,
+        refine_nfev=80, workers=1, warn=False,
+    )  # fmt: skip
+    groups = calibrate(
+        tests,
+        space=ParameterSpace(
+            N=1, fit_offset=False, strain_offset=0.01, bounds=CalibrationBounds(gamma=(1e-3, 0.5))
+        ),
+        search=SearchStrategy(seed=5, n_starts=2, batch_size=2, max_nfev=150),
+        refinement=Refinement(strain_step=3e-3, n_refine=1, refine_nfev=80),
+        workers=1,
+        warn=False,
+    )
+    assert groups.to_json() == keywords.to_json()
+    assert list(groups.starts["stage"]) == ["start", "start", "refine"]
+
+
+def test_option_groups_are_frozen_and_checked():
+    search = SearchStrategy()
+    assert (search.strategy, search.n_starts, search.max_nfev, search.seed) == (
+        "multistart", 32, 1500, 0,
+    )  # fmt: skip
+    assert Refinement() == Refinement(strain_step=None, n_refine=2, refine_nfev=2000)
+    assert (ParameterSpace().M, ParameterSpace().N, ParameterSpace().P) == (1, 3, 1)
+    with pytest.raises(AttributeError):
+        search.n_starts = 4
+    with pytest.raises(MechanicsError, match="strategy"):
+        SearchStrategy(strategy="annealing")
+    with pytest.raises(MechanicsError, match="refine_nfev"):
+        Refinement(refine_nfev=0)
+    _, tests, _ = _small_problem()
+    with pytest.raises(TypeError, match="n_starts"):
+        calibrate(tests, search=SearchStrategy(), n_starts=4)
+    with pytest.raises(TypeError, match="unexpected"):
+        calibrate(tests, n_start=4)
