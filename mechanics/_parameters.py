@@ -80,7 +80,7 @@ class EndochronicParameters:
 
     Raises
     ------
-    ValueError
+    MechanicsError
         Naming the field and the violated rule, for inconsistent shapes, non-finite
         values or a violated stability or sign condition.
 
@@ -252,7 +252,7 @@ class EndochronicParameters:
 
         Raises
         ------
-        ValueError
+        MechanicsError
             For a missing or unknown field, or any invalid value.
         """
         unknown = sorted(set(data) - set(_FIELDS))

@@ -32,7 +32,7 @@ class CalibrationTest:
 
     Raises
     ------
-    ValueError
+    MechanicsError
         For arrays of different length, fewer than 2 points, non-finite values, strains
         not below 1 or a weight that is not positive.
     """

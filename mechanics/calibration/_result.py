@@ -177,7 +177,7 @@ class CalibrationResult:
 
         Raises
         ------
-        ValueError
+        MechanicsError
             For invalid JSON or a document of another format.
         """
         try:

@@ -320,7 +320,7 @@ class ParameterSpace:
 
         Raises
         ------
-        ValueError
+        MechanicsError
             When the sizes, the signs of :math:`\\alpha` or the order of :math:`\\gamma_j`
             do not match this space.
         """

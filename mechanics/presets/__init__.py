@@ -65,7 +65,8 @@ def load(name: str) -> EndochronicParameters:
     Raises
     ------
     UnknownPresetError
-        (a ``KeyError`` and a ``ValueError``) for an unknown name, listing the available ones.
+        (a ``KeyError`` and a :class:`~mechanics.MechanicsError`) for an unknown name,
+        listing the available ones.
     """
     return EndochronicParameters.from_dict(_document(name)["parameters"])
 

@@ -255,10 +255,8 @@ def label_chunk(
     counts : (threads, 5) int64 ndarray
         Voxels per label, added to per numba thread (label 0 not counted).
     """
-    classify = (
-        keys, al_key, use_al, start_index, labels, element_maps, element_map_index, disc,
-        tess, counts,
-    )  # fmt: skip
+    classify = (keys, al_key, use_al, start_index, labels)
+    classify += (element_maps, element_map_index, disc, tess, counts)
     _fused_chunk(*chunk, scale, weights, None, classify)
 
 
