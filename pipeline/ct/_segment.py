@@ -357,7 +357,8 @@ class ScanThresholds:
                 row = main.loc[phase]
                 share = row["achieved_fraction"]
                 if self.aluminium is not None:
-                    share = row["achieved_fraction"] * (1 - self.targets["aluminium"])
+                    # the main keys split the VOI without its aluminium
+                    share = share * (1 - self.targets["aluminium"])
                 rows.append(
                     {
                         "phase": phase,
