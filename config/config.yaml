@@ -1,5 +1,6 @@
 # compax demo configuration: the thesis's specimen set (Tables 4.2-4.4) with synthetic data.
-# Every option is documented in config/schema/config.schema.yaml.
+# Every option, with its default, is documented in config/schema/config.schema.json (the
+# single home of the defaults: an option left out here takes the schema's default).
 
 specimens: config/specimens.tsv      # specimen sheet (TSV)
 tests: config/tests.tsv              # mechanical test sheet (TSV)
@@ -35,8 +36,8 @@ calibration:                         # Ch. 5.4, 6.2; quick demo settings (librar
     sobol_range: 0.2                 # Sobol: uniform +-20 % around the calibrated values
 
 ct:                                  # micro-CT (Ch. 4.5-4.6)
-  drop_top: 2                        # slices dropped at the start of the stack (thesis: 68)
-  drop_bottom: 2                     # ... and at the end (thesis: 70)
+  drop_top: 2                        # slices dropped at the start of the stack (the schema
+  drop_bottom: 2                     # default, for the 28-slice phantoms; thesis: 68 and 70)
   method: unsmoothed-al              # aluminium on unsmoothed gray values; "smoothed" = CT-Analyser
   targets: truth                     # mass_balance (weight, V = V_VOI h/h_VOI) or truth (phantoms)
   state_order: [virgin_before, virgin_after, aged_before, aged_after]

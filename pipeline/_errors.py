@@ -5,11 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 
 
-class InputError(Exception):
+class InputError(ValueError):
     """Bad user input: a file, a field or a value that the pipeline cannot use.
 
     The message always names the offending file (when there is one), the field and
-    what was expected, so that the command line can print it as a single line.
+    what was expected, so that the command line can print it as a single line. It is a
+    :class:`ValueError`, so that callers that catch the ValueError of a bad value (as
+    :mod:`pipeline.formulation` raised before it raised InputError) keep working.
 
     Parameters
     ----------

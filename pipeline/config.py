@@ -3,11 +3,16 @@
 The same JSON schemas in ``config/schema/`` validate the configuration in the Snakefile
 (through Snakemake's ``validate``) and in the command line (through :mod:`jsonschema`),
 so a bad sheet gives the same message either way: the file, the row, the field and the
-rule it broke.
+rule it broke. ``config/schema/config.schema.json`` is also the single home of every
+workflow default: Snakemake's ``validate`` fills them into ``config``, and
+:func:`load_config` fills them in the same way, so rules and sub-commands read each option
+without repeating its default (:func:`schema_default` gives one to a command-line flag).
 """
 
 from __future__ import annotations
 
+import copy
+import functools
 import io
 import json
 import math
@@ -35,6 +40,42 @@ SHEETS = {
 
 def _schema(name: str, schema_dir: Path | None = None) -> dict:
     return json.loads(((schema_dir or SCHEMA_DIR) / name).read_text(encoding="utf-8"))
+
+
+@functools.cache
+def _config_schema() -> dict:
+    return _schema("config.schema.json")
+
+
+def schema_default(*keys: str) -> Any:
+    """The default of a workflow option in ``config.schema.json``.
+
+    ``keys`` is the option's path in the config, e.g. ``schema_default("ct", "drop_top")``;
+    a key that the schema does not name (a phantom's name below ``ct.phantoms``) takes the
+    schema of the block's ``additionalProperties``.
+    """
+    node = _config_schema()
+    for key in keys:
+        node = node.get("properties", {}).get(key) or node["additionalProperties"]
+    return copy.deepcopy(node["default"])
+
+
+def _filling_defaults(validator_class: type) -> type:
+    """``validator_class`` that also sets every missing ``default`` of the schema.
+
+    The same extension as Snakemake's ``validate`` (after the jsonschema FAQ), so that
+    the command line resolves a config exactly as the Snakefile does.
+    """
+    properties_validator = validator_class.VALIDATORS["properties"]
+
+    def set_defaults(validator, properties, instance, schema):
+        if isinstance(instance, dict):
+            for name, subschema in properties.items():
+                if "default" in subschema:
+                    instance.setdefault(name, copy.deepcopy(subschema["default"]))
+        yield from properties_validator(validator, properties, instance, schema)
+
+    return jsonschema.validators.extend(validator_class, {"properties": set_defaults})
 
 
 def schema_error_message(error: jsonschema.ValidationError) -> str:
@@ -155,13 +196,15 @@ class WorkflowConfig:
 def load_config(path: str | Path = "config/config.yaml") -> WorkflowConfig:
     """Load, validate and cross-check the workflow configuration.
 
-    Sheet paths in the config are taken relative to the current directory (the
-    workflow's working directory), as Snakemake does.
+    The defaults of ``config.schema.json`` are filled in, as Snakemake's ``validate``
+    fills them. Sheet paths in the config are taken relative to the current directory
+    (the workflow's working directory), as Snakemake does.
     """
     path = Path(path)
     config = read_yaml(path)
+    validator = _filling_defaults(jsonschema.Draft202012Validator)
     error = jsonschema.exceptions.best_match(
-        jsonschema.Draft202012Validator(_schema("config.schema.json")).iter_errors(config)
+        validator(_schema("config.schema.json")).iter_errors(config)
     )
     if error is not None:
         raise InputError(schema_error_message(error), path)

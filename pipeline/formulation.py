@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
+from pipeline._errors import InputError
+
 __all__ = [
     "PHASES",
     "THESIS_DENSITIES_G_CM3",
@@ -36,14 +38,14 @@ _SUM_TOLERANCE = 1e-6
 def _fraction(name: str, value: float) -> float:
     value = float(value)
     if not (math.isfinite(value) and 0.0 <= value <= 1.0):
-        raise ValueError(f"{name}: expected a mass fraction between 0 and 1, got {value!r}")
+        raise InputError(f"{name}: expected a mass fraction between 0 and 1, got {value!r}")
     return value
 
 
 def _positive(name: str, value: float) -> float:
     value = float(value)
     if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{name}: expected a positive finite number, got {value!r}")
+        raise InputError(f"{name}: expected a positive finite number, got {value!r}")
     return value
 
 
@@ -65,7 +67,7 @@ def mass_fractions(solids_loading: float, additive_content: float) -> dict[str, 
 
     Raises
     ------
-    ValueError
+    pipeline.InputError (a ValueError)
         If an argument is not a finite number in [0, 1]; the message names it.
 
     Notes
@@ -114,7 +116,7 @@ def volume_fractions(
 
     Raises
     ------
-    ValueError
+    pipeline.InputError (a ValueError)
         For a non-positive weight or volume, a negative mass fraction, mass fractions not
         summing to 1, a missing or non-positive density, or a negative porosity (the
         solids alone would occupy more than V: physically impossible, so the weight, the
@@ -140,12 +142,12 @@ def volume_fractions(
     fractions = {str(k): float(v) for k, v in mass_fractions.items()}
     for phase, w in fractions.items():
         if not (math.isfinite(w) and w >= 0.0):
-            raise ValueError(
+            raise InputError(
                 f"mass_fractions[{phase!r}]: expected a non-negative mass fraction, got {w!r}"
             )
     total = math.fsum(fractions.values())
     if abs(total - 1.0) > _SUM_TOLERANCE:
-        raise ValueError(f"mass_fractions: expected fractions summing to 1, they sum to {total!r}")
+        raise InputError(f"mass_fractions: expected fractions summing to 1, they sum to {total!r}")
 
     result = {"porosity": 0.0}
     for phase, w in fractions.items():
@@ -153,7 +155,7 @@ def volume_fractions(
             result[phase] = 0.0
             continue
         if phase not in densities:
-            raise ValueError(
+            raise InputError(
                 f"densities: missing the density of phase {phase!r} (g/cm³); "
                 f"given: {sorted(densities)}"
             )
@@ -161,7 +163,7 @@ def volume_fractions(
         result[phase] = weight * w / rho / volume
     porosity = 1.0 - math.fsum(v for k, v in result.items() if k != "porosity")
     if porosity < -1e-12:
-        raise ValueError(
+        raise InputError(
             f"porosity would be {porosity:.6g} < 0, which is physically impossible: the solids "
             f"of {weight:g} g occupy more than volume_cm3 = {volume:g} cm³; check the weight, "
             "the volume and the densities"

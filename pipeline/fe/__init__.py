@@ -1,9 +1,9 @@
 """FE stage (issue 21): the calibrated model in an FE model of the specimen test.
 
-Functions that ``compax fe-specimen`` and the rule ``fe_specimen`` call: the test
-programme and settings from the config, the bias table of the homogeneous assumption
-(homogeneous vs bonded-platen FE, per cycle), the FE-corrected calibration, and the FE
-fields on the micro-CT tessellation grid.
+The stage function :func:`specimen_study`, which ``compax fe-specimen`` (rule
+``fe_specimen``) calls, and its parts: the test programme and settings from the config,
+the bias table of the homogeneous assumption (homogeneous vs bonded-platen FE, per cycle),
+the FE-corrected calibration, and the FE fields on the micro-CT tessellation grid.
 """
 
 from pipeline.fe._bias import METRICS, bias_table
@@ -15,6 +15,7 @@ from pipeline.fe._settings import (
     specimen_size,
     tessellation_geometry,
 )
+from pipeline.fe._stage import specimen_study
 
 __all__ = [
     "METRICS",
@@ -25,5 +26,6 @@ __all__ = [
     "cyclic_programme",
     "fe_settings",
     "specimen_size",
+    "specimen_study",
     "tessellation_geometry",
 ]

@@ -8,6 +8,7 @@ from pathlib import Path
 from mechanics.calibration import CalibrationResult, CalibrationTest
 from mechanics.fe import CorrectedCalibration, CorrectionOptions, fe_corrected_calibration
 from pipeline._errors import InputError
+from pipeline.calibration import read_curve
 from pipeline.config import WorkflowConfig
 from pipeline.fe._settings import specimen_size
 
@@ -31,7 +32,7 @@ def calibration_tests(
     Returns
     -------
     tests, geometry, inputs
-        The tests (as :func:`pipeline._cli_calibration.read_curve` reads them for
+        The tests (as :func:`pipeline.calibration.read_curve` reads them for
         ``compax calibrate``), each test's specimen (height, diameter) in mm, and the
         curve files read.
 
@@ -40,8 +41,6 @@ def calibration_tests(
     InputError
         The calibration names no tests, or a curve differs from the one it was fitted to.
     """
-    from pipeline._cli_calibration import read_curve
-
     records = initial.provenance.get("tests") or []
     if not records:
         raise InputError("provenance.tests: expected the tests of the calibration", source)

@@ -2,25 +2,22 @@
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 import pandas as pd
 
 from pipeline._errors import InputError
-from pipeline.config import SCHEMA_DIR, WorkflowConfig
+from pipeline.calibration import formulation_tests
+from pipeline.config import WorkflowConfig
 
 
 def fe_settings(cfg: WorkflowConfig) -> dict[str, Any]:
     """The ``fe:`` block of the config with the defaults of the JSON schema filled in.
 
-    ``config/schema/config.schema.json`` is the single home of the defaults; the block
-    itself has been validated against it by :func:`pipeline.config.load_config`.
+    ``config/schema/config.schema.json`` is the single home of the defaults;
+    :func:`pipeline.config.load_config` has validated the block and filled them in.
     """
-    schema = json.loads((SCHEMA_DIR / "config.schema.json").read_text(encoding="utf-8"))
-    properties = schema["properties"]["fe"]["properties"]
-    defaults = {name: spec["default"] for name, spec in properties.items()}
-    return {**defaults, **(cfg.config.get("fe") or {})}
+    return dict(cfg.config["fe"])
 
 
 def cyclic_programme(cfg: WorkflowConfig, formulation: str) -> dict[str, Any]:
@@ -29,8 +26,6 @@ def cyclic_programme(cfg: WorkflowConfig, formulation: str) -> dict[str, Any]:
     Returns a dict with ``test_id``, ``specimen_id``, ``strain_max``, ``strain_min``,
     ``n_cycles``, ``height_mm`` and ``diameter_mm`` (from the test and specimen sheets).
     """
-    from pipeline._cli_calibration import formulation_tests
-
     ids = formulation_tests(cfg, formulation, ["cyclic"])
     if not ids:
         raise InputError(
@@ -75,15 +70,12 @@ def tessellation_geometry(cfg: WorkflowConfig, specimen_id: str, diameter_mm: fl
         ``n_discs``, ``n_sectors``, ``ring_width_mm``, ``r_max_mm`` (the scaled ones)
         and ``scale``.
     """
-    ct = cfg.config.get("ct") or {}
-    tess = {"n_discs": 3, "n_sectors": 20, "ring_width_mm": 0.6, "r_max_mm": 12.0}
-    tess.update(ct.get("tessellation") or {})
-    phantoms = ct.get("phantoms") or {}
+    tess = cfg.config["ct"]["tessellation"]
+    phantoms = cfg.config["ct"]["phantoms"]
     scans = cfg.scans
     column = "specimen_id" if "specimen_id" in scans.columns else "specimen"
     scanned = [s for s in scans.index[scans[column] == specimen_id] if s in phantoms]
-    # a phantom without diameter_mm has the ct-phantom default (pipeline/rules/ct.smk)
-    scale = diameter_mm / float(phantoms[scanned[0]].get("diameter_mm", 1.1)) if scanned else 1.0
+    scale = diameter_mm / float(phantoms[scanned[0]]["diameter_mm"]) if scanned else 1.0
     return {
         "n_discs": int(tess["n_discs"]),
         "n_sectors": int(tess["n_sectors"]),

@@ -1,5 +1,6 @@
 """Readers and writers: mechanical test files, CT stacks, netCDF and provenance."""
 
+from pipeline.io._files import cause
 from pipeline.io._provenance import (
     atomic_directory,
     atomic_path,
@@ -22,6 +23,7 @@ from pipeline.io.mechanical import (
 )
 
 __all__ = [
+    "cause",
     "CTStack",
     "open_stack",
     "RawTest",

@@ -76,6 +76,12 @@ class CTStack:
     def n_voxels(self) -> int:
         return int(np.prod(self.shape))
 
+    @property
+    def source_files(self) -> tuple[Path, ...]:
+        """The files the stack is read from, for provenance: every slice file of a folder
+        (the dropped edge slices too), or the one TIFF file or Zarr folder."""
+        return self._files if self._files else (self._series_file,)
+
     def __len__(self) -> int:
         return self.shape[0]
 
@@ -346,6 +352,8 @@ def _open_file(path: Path, voxel_size_um: float | None) -> CTStack:
                     "equal slices",
                     path,
                 )
+    except InputError:
+        raise
     except (OSError, ValueError, tifffile.TiffFileError) as error:
         raise InputError(f"cannot read TIFF: {error}", path) from None
     if len(page_shapes) > 1 or len(page_dtypes) > 1:

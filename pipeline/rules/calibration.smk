@@ -1,10 +1,11 @@
 # Calibration (Ch. 5.4, 6.2): per formulation, fit the endochronic-damage model to its
 # virgin cyclic + monotonic tests, validate it on its unloading tests not used in the fit
-# (Ch. 5.4.4) and run the sensitivity study (Ch. 5.5).
+# (Ch. 5.4.4) and run the sensitivity study (Ch. 5.5). Settings: config["calibration"]
+# (defaults in config/schema/config.schema.json, filled in by the Snakefile's validate).
 from pipeline.workflow import COMPAX
 
-_CALIBRATION = config.get("calibration") or {}
-_FIT_KINDS = _CALIBRATION.get("fit_kinds", ["cyclic", "monotonic"])
+_CALIBRATION = config["calibration"]
+_FIT_KINDS = _CALIBRATION["fit_kinds"]
 _VIRGIN = TESTS[TESTS["state"] == "virgin"]
 _FORMULATION_OF = SPECIMENS["formulation"].to_dict()
 
@@ -49,7 +50,7 @@ rule calibrate_formulation:
 rule validate_calibration:
     input:
         result=rules.calibrate_formulation.output.result,
-        curves=_curves(_CALIBRATION.get("validate_kinds", ["loading_unloading"])),
+        curves=_curves(_CALIBRATION["validate_kinds"]),
         sheets=CONFIG_FILES,
     output:
         validation=f"{RESULTS}/calibration/{{formulation}}/validation/validation.csv",

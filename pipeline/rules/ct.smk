@@ -1,19 +1,18 @@
 # Micro-CT (Ch. 4.5-4.6): per scan mask -> thresholds -> segmentation -> tessellation;
-# per specimen the comparison of its scans. Settings: config["ct"] (see the issue-3 report).
+# per specimen the comparison of its scans. Settings: config["ct"] (defaults in
+# config/schema/config.schema.json, filled in by the Snakefile's validate).
 import re
 
 import pandas as pd
 
 from pipeline.workflow import COMPAX
 
-CT = config.get("ct", {})
-CT_PRE = CT.get("preprocess", {})
-CT_TESS = CT.get("tessellation", {})
-CT_CMP = CT.get("comparison", {})
-CT_PHANTOMS = CT.get("phantoms", {})
-CT_STATES = CT.get(
-    "state_order", ["virgin_before", "virgin_after", "aged_before", "aged_after"]
-)
+CT = config["ct"]
+CT_PRE = CT["preprocess"]
+CT_TESS = CT["tessellation"]
+CT_CMP = CT["comparison"]
+CT_PHANTOMS = CT["phantoms"]
+CT_STATES = CT["state_order"]
 _SPECIMEN_COLUMN = "specimen_id" if "specimen_id" in SCANS.columns else "specimen"
 CT_SPECIMENS = sorted(set(SCANS[_SPECIMEN_COLUMN])) if len(SCANS) else []
 
@@ -38,22 +37,21 @@ def _ct_reference(scan):
 def _ct_segment_args(scan):
     """ct-segment options of a scan: stack settings, preprocessing and targets."""
     row = SCANS.loc[scan]
-    args = ["--drop-top", CT.get("drop_top", 68), "--drop-bottom", CT.get("drop_bottom", 70),
-            "--method", CT.get("method", "unsmoothed-al"),
-            "--smoothing-sigma-vox", CT_PRE.get("smoothing_sigma_vox", 1.0)]
+    args = ["--drop-top", CT["drop_top"], "--drop-bottom", CT["drop_bottom"],
+            "--method", CT["method"], "--smoothing-sigma-vox", CT_PRE["smoothing_sigma_vox"]]
     if pd.notna(row.get("voxel_size_um")):
         args += ["--voxel-size-um", row["voxel_size_um"]]
-    if not CT_PRE.get("ring_removal", True):
+    if not CT_PRE["ring_removal"]:
         args.append("--no-ring-removal")
-    if not CT_PRE.get("cupping_correction", True):
+    if not CT_PRE["cupping_correction"]:
         args.append("--no-cupping-correction")
     for reference in _ct_reference(scan):
         args += ["--cupping-from", reference]
-    if CT.get("dask_scheduler"):
+    if CT["dask_scheduler"]:
         args += ["--scheduler", CT["dask_scheduler"]]
     specimen = SPECIMENS.loc[row[_SPECIMEN_COLUMN]]
     weight = specimen.get("weight_g")
-    if CT.get("targets", "mass_balance") == "truth" or pd.isna(weight):
+    if CT["targets"] == "truth" or pd.isna(weight):
         # Phantoms: the ground-truth fractions written by ct-phantom beside the slices.
         args += ["--targets-json", f"{row['path']}/{scan}_truth.json"]
     else:
@@ -67,15 +65,15 @@ def _ct_phantom_args(scan, out_dir):
     """ct-phantom command line of a phantom scan (config ct.phantoms)."""
     o = CT_PHANTOMS[scan]
     return ["ct-phantom", "--out-dir", out_dir, "--name", scan,
-            "--shape", *o.get("shape", [48, 128, 128]),
-            "--voxel-size-um", o.get("voxel_size_um", 10.0),
-            "--diameter-mm", o.get("diameter_mm", 1.1),
+            "--shape", *o["shape"],
+            "--voxel-size-um", o["voxel_size_um"],
+            "--diameter-mm", o["diameter_mm"],
             "--formulations", config["formulations"],
             "--formulation", SPECIMENS.loc[SCANS.loc[scan, _SPECIMEN_COLUMN], "formulation"],
-            "--porosity", o.get("porosity", 0.09),
-            "--sucrose-size-um", *o.get("sucrose_size_um", [106.0, 355.0]),
-            "--core-enrichment", o.get("core_enrichment", 0.0),
-            "--seed", o.get("seed", 0), "--noise-seed", o.get("noise_seed", 0)]
+            "--porosity", o["porosity"],
+            "--sucrose-size-um", *o["sucrose_size_um"],
+            "--core-enrichment", o["core_enrichment"],
+            "--seed", o["seed"], "--noise-seed", o["noise_seed"]]
 
 
 rule ct_phantom:
@@ -155,10 +153,8 @@ rule ct_tessellate:
     params:
         args=lambda wc, input, output: [
             "ct-tessellate", input.labels, "--summary", input.summary,
-            "--n-discs", CT_TESS.get("n_discs", 3),
-            "--n-sectors", CT_TESS.get("n_sectors", 20),
-            "--ring-width-mm", CT_TESS.get("ring_width_mm", 0.6),
-            "--r-max-mm", CT_TESS.get("r_max_mm", 12.0),
+            "--n-discs", CT_TESS["n_discs"], "--n-sectors", CT_TESS["n_sectors"],
+            "--ring-width-mm", CT_TESS["ring_width_mm"], "--r-max-mm", CT_TESS["r_max_mm"],
             "--out", output.tessellation, "--profiles-csv", output.profiles],
     threads: 2
     shell:
@@ -198,7 +194,7 @@ rule ct_compare:
         args=lambda wc, input, output: [
             "ct-compare", *input.tessellations,
             "--names", *[SCANS.loc[s, "state"] for s in _ct_scans_of(wc.specimen)],
-            "--n-boot", CT_CMP.get("n_boot", 2000), "--alpha", CT_CMP.get("alpha", 0.05),
+            "--n-boot", CT_CMP["n_boot"], "--alpha", CT_CMP["alpha"],
             "--profiles-csv", output.profiles, "--differences-csv", output.differences,
             "--figure-dir", output.figures],
     shell:

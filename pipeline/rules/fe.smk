@@ -7,7 +7,7 @@ import re
 from pipeline import InputError
 from pipeline.workflow import COMPAX
 
-_FE_LISTED = (config.get("fe") or {}).get("formulations")
+_FE_LISTED = config["fe"]["formulations"]
 FE_FORMULATIONS = CALIBRATED_FORMULATIONS if _FE_LISTED is None else list(_FE_LISTED)
 for _name in FE_FORMULATIONS:
     if _name not in CALIBRATED_FORMULATIONS:

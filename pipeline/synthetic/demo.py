@@ -36,11 +36,11 @@ def _optional(value):
 
 def write_demo_tests(cfg: WorkflowConfig, *, progress: bool = True) -> list[Path]:
     """Generate every test of ``cfg.tests``; return the paths written (changed) this run."""
-    section = cfg.config.get("synthetic", {})
+    section = cfg.config["synthetic"]  # defaults filled in from the schema
     settings = SyntheticSettings.from_config(section)
-    seed = int(section.get("seed", 0))
-    ageing = section.get("aged_modulus_factor", {})
-    force_unit = section.get("force_unit", "kN")
+    seed = int(section["seed"])
+    ageing = section["aged_modulus_factor"]
+    force_unit = section["force_unit"]
     written, truth = [], {}
     rows = list(cfg.tests.itertuples(index=False))
     for row in tqdm(rows, desc="synthetic tests", unit="test", disable=not progress):
@@ -99,7 +99,7 @@ def write_demo_tests(cfg: WorkflowConfig, *, progress: bool = True) -> list[Path
             "levels": levels,
             "seed": seed,
         }
-    out_dir = Path(section.get("out_dir", "resources/demo"))
+    out_dir = Path(section["out_dir"])
     write_json_atomic(out_dir / "truth.json", {"tests": truth})
     return written
 

@@ -268,12 +268,12 @@ def test_report_without_results(project, capsys):
 
 
 def test_internal_error_is_one_line_and_logs_the_traceback(project, capsys, monkeypatch):
-    import pipeline.reduction
+    import pipeline.mechanical
 
     def broken(*args, **kwargs):
         return 1 / 0
 
-    monkeypatch.setattr(pipeline.reduction, "reduce_test", broken)
+    monkeypatch.setattr(pipeline.mechanical, "reduce_test", broken)
     monkeypatch.setenv("COMPAX_LOG", str(project / "job.log"))
     _sheet(project, _export())
     code, _, err = _reduce(capsys)
@@ -290,14 +290,14 @@ def test_internal_error_is_one_line_and_logs_the_traceback(project, capsys, monk
 def test_library_warning_joins_the_error_line(project, capsys, monkeypatch):
     import warnings
 
-    import pipeline.reduction
+    import pipeline.mechanical
     from pipeline import InputError
 
     def warns(*args, **kwargs):
         warnings.warn("TiffPage 3: truncated file", UserWarning, stacklevel=1)
         raise InputError("cannot read slice 3", "scan.tif")
 
-    monkeypatch.setattr(pipeline.reduction, "reduce_test", warns)
+    monkeypatch.setattr(pipeline.mechanical, "reduce_test", warns)
     _sheet(project, _export())
     code, _, err = _reduce(capsys)
     assert code == 2

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 import subprocess
@@ -15,7 +14,7 @@ import pytest
 import yaml
 
 from pipeline import InputError
-from pipeline._cli_calibration import register
+from pipeline.cli import build_parser
 from pipeline.report._calibration import calibration_context
 
 REPO = Path(__file__).resolve().parents[2]
@@ -43,9 +42,8 @@ def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
 
 
 def _compax(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="compax")
-    register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
+    """A sub-command without the error boundary of ``main``: bad input raises."""
+    args = build_parser().parse_args(argv)
     return args.func(args)
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import re
 
@@ -13,13 +12,11 @@ import tifffile
 import xarray as xr
 
 from pipeline import InputError
-from pipeline.ct._cli import register
+from pipeline.cli import build_parser
 
 
 def _run(argv):
-    parser = argparse.ArgumentParser()
-    register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args([str(a) for a in argv])
+    args = build_parser().parse_args([str(a) for a in argv])
     return args.func(args)
 
 
@@ -190,10 +187,9 @@ def test_bad_input_is_an_input_error(workflow, tmp_path):
     assert not (tmp_path / "y" / "labels.tif").exists()
 
 
-def test_main_turns_input_errors_into_exit_code_2(tmp_path, capsys, monkeypatch):
+def test_main_turns_input_errors_into_exit_code_2(tmp_path, capsys):
     from pipeline import cli
 
-    monkeypatch.setattr(cli, "_COMMAND_MODULES", ("pipeline.ct._cli",))
     code = cli.main(
         [
             "ct-tessellate",

@@ -1,7 +1,11 @@
 """The ``compax`` command line.
 
-Each stage registers its sub-commands here; Snakemake rules call these sub-commands so
-that a rule never builds a shell string from config values.
+One private module per stage (``_mechanical``, ``_calibration``, ``_ct``, ``_fe``,
+``_contact``, ``_report``) registers that stage's sub-commands: thin argparse wrappers
+that call the stage's public functions (:mod:`pipeline.mechanical`,
+:mod:`pipeline.calibration`, :mod:`pipeline.ct.stage`, :mod:`pipeline.fe`,
+:mod:`pipeline.report`). Snakemake rules call these sub-commands so that a rule never
+builds a shell string from config values.
 
 One error boundary serves every sub-command. Bad input (:class:`pipeline.InputError`,
 and any OS error on a named file: missing, a folder, no permission, already there) is
@@ -26,17 +30,17 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from pipeline import InputError, __version__
-from pipeline.io._files import cause
+from pipeline.io import cause
 
 # Modules that define ``register(subparsers)``; each adds its own sub-commands and sets
 # ``func`` on its parsers. Imported lazily so that ``compax --help`` stays fast.
 _COMMAND_MODULES: tuple[str, ...] = (
-    "pipeline._cli_tests",
-    "pipeline._cli_report",
-    "pipeline._cli_contact",
-    "pipeline._cli_calibration",
-    "pipeline._cli_fe",
-    "pipeline.ct._cli",
+    "pipeline.cli._mechanical",
+    "pipeline.cli._report",
+    "pipeline.cli._contact",
+    "pipeline.cli._calibration",
+    "pipeline.cli._fe",
+    "pipeline.cli._ct",
 )
 
 
@@ -142,7 +146,3 @@ def _internal(name: str, error: BaseException, notes: list[str]) -> int:
         file=sys.stderr,
     )
     return 1
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -3,10 +3,6 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
-from pathlib import Path
-
-from pipeline.io import atomic_directory, provenance, write_json_atomic
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,23 +29,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _contact_figures(args: argparse.Namespace) -> int:
-    from pipeline.report._contact_figures import contact_figures
+    from pipeline.report.figures import write_contact_figures
 
-    return _write_figures(contact_figures, Path(args.out))
+    figures = write_contact_figures(args.out)
+    print(f"{len(figures)} figures -> {args.out}")
+    return 0
 
 
 def _packing_figures(args: argparse.Namespace) -> int:
-    from pipeline.report._packing_figures import packing_figures
+    from pipeline.report.figures import write_packing_figures
 
-    return _write_figures(packing_figures, Path(args.out))
-
-
-def _write_figures(make: Callable[[Path], list[dict]], out: Path) -> int:
-    """Run a figure maker into a temporary folder; index it; move it into place."""
-    with atomic_directory(out) as tmp:
-        figures = make(tmp)
-        for figure in figures:
-            figure["path"] = Path(figure["path"]).name
-        write_json_atomic(tmp / "figures.json", {"figures": figures, "provenance": provenance()})
-    print(f"{len(figures)} figures -> {out}")
+    figures = write_packing_figures(args.out)
+    print(f"{len(figures)} figures -> {args.out}")
     return 0

@@ -1,6 +1,7 @@
 """The mechanical-test stage: raw export → nominal curve → metrics, written with provenance.
 
-This module does the file work around the pure reductions of :mod:`pipeline.cyclic`:
+This module does the file work around the pure reductions of
+:mod:`pipeline.mechanical.cyclic`:
 it reads a test named in the test sheet, converts it to nominal strain and stress with the
 specimen sheet, detects the machine–specimen mating toe, reduces the test according to its
 kind and writes ``curve.nc``, ``summary.json`` and (cyclic tests) ``cycles.csv``.
@@ -22,19 +23,12 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from pipeline import cyclic
+import pipeline.mechanical.cyclic as cyclic
 from pipeline._errors import InputError
 from pipeline.config import WorkflowConfig
 from pipeline.io import provenance, write_csv_atomic, write_json_atomic, write_netcdf_atomic
 from pipeline.io._files import read_csv, read_json
 from pipeline.io.mechanical import RawTest, read_test_file, to_nominal
-
-DEFAULTS = {
-    "stabilization_tolerance": 0.01,
-    "toe_compensation": True,
-    "ultimate_fraction": 0.8,
-    "min_level_fraction": 2.0 / 3.0,
-}
 
 
 def _value(value: Any) -> Any:
@@ -45,8 +39,8 @@ def _value(value: Any) -> Any:
 
 
 def reduction_settings(cfg: WorkflowConfig) -> dict:
-    """The ``tests_reduction`` section with its defaults filled in."""
-    return {**DEFAULTS, **cfg.config.get("tests_reduction", {})}
+    """The ``tests_reduction`` section (its defaults filled in from the schema)."""
+    return dict(cfg.config["tests_reduction"])
 
 
 def test_record(cfg: WorkflowConfig, test_id: str) -> dict:

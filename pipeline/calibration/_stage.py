@@ -1,15 +1,17 @@
-"""Sub-commands of the calibration stage (thesis Ch. 5.4–5.5, 6.2): ``calibrate``,
-``validate-calibration`` and ``sensitivity``.
+"""The calibration stage (thesis Ch. 5.4–5.5, 6.2): fit, validation, sensitivity.
 
-Each reads the reduced test curves written by the test stage
+Each stage function reads the reduced test curves written by the test stage
 (``<results>/tests/<test_id>/curve.nc``: ``strain_1`` and ``stress_MPa`` as measured) and
-writes one output folder atomically, every file with its provenance.
+writes one output folder atomically, every file with its provenance. ``compax calibrate``,
+``compax validate-calibration`` and ``compax sensitivity`` call :func:`calibrate_formulation`,
+:func:`validate_calibration` and :func:`sensitivity_study`.
 """
 
 from __future__ import annotations
 
-import argparse
+import copy
 import json
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -17,31 +19,9 @@ import numpy as np
 import pandas as pd
 
 from pipeline._errors import InputError
-from pipeline.config import WorkflowConfig, load_config
+from pipeline.config import WorkflowConfig
 from pipeline.io import atomic_directory, provenance, write_csv_atomic, write_json_atomic
 from pipeline.io._files import read_netcdf, read_text, reading
-
-#: Defaults of the ``calibration:`` config block (the library defaults are more thorough).
-DEFAULTS: dict[str, Any] = {
-    "fit_kinds": ["cyclic", "monotonic"],
-    "validate_kinds": ["loading_unloading"],
-    "n_ogden": 1,
-    "n_branches": None,  # None: the N of the formulation's preset (Table 6.1)
-    "n_branch_terms": 1,
-    "fit_offset": True,
-    "damage": True,
-    "seed": 0,
-    "n_starts": 32,
-    "max_nfev": 1500,
-    "strain_step": 0.001,
-    "n_refine": 2,
-    "refine_nfev": 2000,
-    "n_agree": 0,
-    "workers": None,
-    "force": False,
-    "sensitivity": {"relative_change": 0.25, "sobol_samples": 64, "sobol_range": 0.2},
-}
-
 
 #: Fewest data points per free parameter that a calibration accepts without --force.
 POINTS_PER_PARAMETER = 10
@@ -50,68 +30,10 @@ POINTS_PER_PARAMETER = 10
 UNLOADING_KINDS = ("cyclic", "loading_unloading")
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the calibration sub-commands to the ``compax`` parser."""
-    fit = subparsers.add_parser(
-        "calibrate",
-        help="calibrate the endochronic-damage model of one formulation (Eq. 5.41)",
-        description="Fit the model jointly to the virgin tests of one formulation whose kind "
-        "is in calibration.fit_kinds (cyclic + monotonic, Ch. 6.2) and write result.json, "
-        "parameters.csv (Table 6.1 layout with standard errors), per_test.csv, starts.csv, "
-        "curves.csv and cycles.csv (measured vs model per-cycle metrics, Fig. 5.3b-c).",
-    )
-    _common(fit)
-    fit.add_argument("--progress", action="store_true", help="show a progress bar")
-    fit.add_argument(
-        "--force",
-        action="store_true",
-        help="fit even when the data cannot determine the model: fewer than "
-        f"{POINTS_PER_PARAMETER} data points per free parameter, or damage and endochronic "
-        "branches without a test that unloads (as calibration.force: true)",
-    )
-    fit.set_defaults(func=_calibrate)
-
-    check = subparsers.add_parser(
-        "validate-calibration",
-        help="compare a calibration with the formulation's unloading tests (Ch. 5.4.4)",
-        description="Simulate the virgin tests of the formulation whose kind is in "
-        "calibration.validate_kinds and that the fit did not use; write validation.csv "
-        "(RMSE, R^2 per test) and curves.csv.",
-    )
-    _common(check)
-    check.add_argument("--calibration", required=True, help="result.json of `calibrate`")
-    check.set_defaults(func=_validate)
-
-    sens = subparsers.add_parser(
-        "sensitivity",
-        help="one-at-a-time (Figs 5.4-5.6) and Sobol sensitivity of a calibration",
-        description="Perturb the calibrated parameters one at a time and compute Sobol "
-        "indices of the first and stabilized peak stress, the cumulative energy and the "
-        "residual strain; write oat_curves.csv, oat_peaks.csv and sobol.csv.",
-    )
-    _common(sens)
-    sens.add_argument("--calibration", required=True, help="result.json of `calibrate`")
-    sens.set_defaults(func=_sensitivity)
-
-
-def _common(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", default="config/config.yaml", help="workflow config")
-    parser.add_argument("--formulation", required=True, help="formulation name, e.g. 85-15")
-    parser.add_argument("--results", default="results", help="results folder of the workflow")
-    parser.add_argument("--out-dir", required=True, help="output folder")
-
-
 def settings(cfg: WorkflowConfig) -> dict[str, Any]:
-    """The ``calibration:`` block of the config with the defaults filled in."""
-    block = dict(cfg.config.get("calibration") or {})
-    unknown = sorted(set(block) - set(DEFAULTS))
-    if unknown:
-        raise InputError(
-            f"calibration: unknown option(s) {unknown}; expected {sorted(DEFAULTS)}", cfg.path
-        )
-    merged = {**DEFAULTS, **block}
-    merged["sensitivity"] = {**DEFAULTS["sensitivity"], **(block.get("sensitivity") or {})}
-    return merged
+    """The ``calibration:`` block of the config (its defaults filled in from the schema;
+    :func:`pipeline.config.load_config` has refused unknown options)."""
+    return copy.deepcopy(cfg.config["calibration"])
 
 
 def formulation_tests(cfg: WorkflowConfig, formulation: str, kinds: list[str]) -> list[str]:
@@ -209,7 +131,7 @@ def check_determined(
 def _cycle_table(
     cfg: WorkflowConfig, test_id: str, strain, stress, model, path: Path
 ) -> pd.DataFrame:
-    from pipeline.cyclic import reduce_cycles
+    from pipeline.mechanical import reduce_cycles
 
     row = cfg.test(test_id)
     try:
@@ -222,16 +144,57 @@ def _cycle_table(
     return table
 
 
-def _calibrate(args: argparse.Namespace) -> int:
+def calibrate_formulation(
+    cfg: WorkflowConfig,
+    formulation: str,
+    results: str | Path,
+    out_dir: str | Path,
+    *,
+    force: bool = False,
+    progress: bool = False,
+) -> tuple[Any, list[str], list[str]]:
+    """Calibrate the model of one formulation (Eq. 5.41) and write its output folder.
+
+    Fits the model jointly to the virgin tests of the formulation whose kind is in
+    ``calibration.fit_kinds`` (cyclic + monotonic, Ch. 6.2) and writes ``result.json``,
+    ``parameters.csv`` (Table 6.1 layout with standard errors), ``per_test.csv``,
+    ``starts.csv``, ``curves.csv`` and ``cycles.csv`` (measured vs model per-cycle
+    metrics, Fig. 5.3b-c) to ``out_dir``.
+
+    Parameters
+    ----------
+    cfg : WorkflowConfig
+    formulation : str
+        Formulation name, e.g. ``"85-15"``.
+    results : str or Path
+        Results folder of the workflow (the test stage's ``tests/<test_id>/curve.nc``).
+    out_dir : str or Path
+        Output folder, written atomically.
+    force : bool
+        Fit even when the data cannot determine the model (as ``calibration.force``).
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    result, tests, warnings
+        The :class:`mechanics.calibration.CalibrationResult`, the ids of the fitted tests
+        and the messages of the identifiability warnings raised by the fit.
+
+    Raises
+    ------
+    InputError
+        Unknown formulation, no test to fit, a missing or bad curve, or data that cannot
+        determine the model (see :func:`check_determined`).
+    """
     from mechanics.calibration import CalibrationTest, IdentifiabilityWarning, calibrate
 
-    cfg = load_config(args.config)
     options = settings(cfg)
-    results = Path(args.results)
-    ids = formulation_tests(cfg, args.formulation, options["fit_kinds"])
+    results = Path(results)
+    ids = formulation_tests(cfg, formulation, options["fit_kinds"])
     if not ids:
         raise InputError(
-            f"no virgin test of formulation '{args.formulation}' with a kind in "
+            f"no virgin test of formulation '{formulation}' with a kind in "
             f"{options['fit_kinds']} (calibration.fit_kinds)",
             cfg.config["tests"],
         )
@@ -243,12 +206,10 @@ def _calibrate(args: argparse.Namespace) -> int:
         tests.append(CalibrationTest(strain, stress, name=test_id, kind=cfg.test(test_id)["kind"]))
     n_branches = options["n_branches"]
     if n_branches is None:
-        n_branches = _preset_branches(cfg, args.formulation)
-    options["force"] = options["force"] or args.force
-    check_determined(cfg, args.formulation, options, n_branches, curves)
-    record = provenance(inputs, {"calibration": options, "formulation": args.formulation})
-    import warnings
-
+        n_branches = _preset_branches(cfg, formulation)
+    options["force"] = options["force"] or force
+    check_determined(cfg, formulation, options, n_branches, curves)
+    record = provenance(inputs, {"calibration": options, "formulation": formulation})
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IdentifiabilityWarning)
         result = calibrate(
@@ -266,13 +227,10 @@ def _calibrate(args: argparse.Namespace) -> int:
             refine_nfev=options["refine_nfev"],
             n_agree=options["n_agree"],
             workers=options["workers"],
-            progress=args.progress,
+            progress=progress,
             provenance=record,
         )
-    for warning in caught:
-        print(f"warning: {warning.message}")
-    out = Path(args.out_dir)
-    with atomic_directory(out) as tmp:
+    with atomic_directory(Path(out_dir)) as tmp:
         write_json_atomic(tmp / "result.json", json.loads(result.to_json()))
         write_csv_atomic(tmp / "parameters.csv", result.table(), record)
         write_csv_atomic(tmp / "per_test.csv", result.per_test, record)
@@ -285,12 +243,7 @@ def _calibrate(args: argparse.Namespace) -> int:
         ]
         cycles_frame = pd.concat(cycles, ignore_index=True) if cycles else pd.DataFrame()
         write_csv_atomic(tmp / "cycles.csv", cycles_frame, record)
-    print(
-        f"{args.formulation}: {len(ids)} tests, RMSE {result.rmse:.4g} MPa, "
-        f"{result.agreement:.0%} of starts in the best basin, {result.n_evaluations} "
-        f"evaluations in {result.wall_time_s:.1f} s -> {out}"
-    )
-    return 0
+    return result, ids, [str(warning.message) for warning in caught]
 
 
 def _curves(result, curves: dict, cfg: WorkflowConfig, step: float = 1e-3) -> pd.DataFrame:
@@ -314,7 +267,14 @@ def _curves(result, curves: dict, cfg: WorkflowConfig, step: float = 1e-3) -> pd
     return pd.concat(frames, ignore_index=True)
 
 
-def _load_result(path: str | Path):
+def load_result(path: str | Path) -> tuple[Any, Path]:
+    """A calibration written by :func:`calibrate_formulation` (``result.json``) and its path.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read or is not a calibration result.
+    """
     from mechanics.calibration import CalibrationResult
 
     path = Path(path)
@@ -322,18 +282,31 @@ def _load_result(path: str | Path):
         return CalibrationResult.from_json(read_text(path)), path
 
 
-def _validate(args: argparse.Namespace) -> int:
-    cfg = load_config(args.config)
+def validate_calibration(
+    cfg: WorkflowConfig,
+    formulation: str,
+    results: str | Path,
+    calibration: str | Path,
+    out_dir: str | Path,
+) -> list[str]:
+    """Compare a calibration with the formulation's tests that it was not fitted to
+    (Ch. 5.4.4).
+
+    Simulates the virgin tests of the formulation whose kind is in
+    ``calibration.validate_kinds`` and that the fit did not use, and writes
+    ``validation.csv`` (RMSE, R² per test) and ``curves.csv`` to ``out_dir``. Returns the
+    ids of the tests compared.
+    """
     options = settings(cfg)
-    result, result_path = _load_result(args.calibration)
+    result, result_path = load_result(calibration)
     used = {t["name"] for t in result.provenance.get("tests", [])}
     ids = [
-        t for t in formulation_tests(cfg, args.formulation, options["validate_kinds"])
+        t for t in formulation_tests(cfg, formulation, options["validate_kinds"])
         if t not in used
     ]  # fmt: skip
     curves, inputs, rows = {}, [result_path], []
     for test_id in ids:
-        strain, stress, path = read_curve(Path(args.results), test_id)
+        strain, stress, path = read_curve(Path(results), test_id)
         curves[test_id] = (strain, stress)
         inputs.append(path)
         model = result.simulate(strain)
@@ -353,30 +326,37 @@ def _validate(args: argparse.Namespace) -> int:
                 "model_max_stress_MPa": float(model.max()),
             }
         )
-    record = provenance(inputs, {"calibration": options, "formulation": args.formulation})
+    record = provenance(inputs, {"calibration": options, "formulation": formulation})
     columns = ["test_id", "kind", "n_points", "rmse_MPa", "r2", "unloading_rmse_MPa",
                "max_stress_MPa", "model_max_stress_MPa"]  # fmt: skip
-    out = Path(args.out_dir)
-    with atomic_directory(out) as tmp:
+    with atomic_directory(Path(out_dir)) as tmp:
         write_csv_atomic(tmp / "validation.csv", pd.DataFrame(rows, columns=columns), record)
         frame = _curves(result, curves, cfg) if curves else pd.DataFrame(
             columns=["test_id", "kind", "strain_1", "stress_MPa", "model_stress_MPa"]
         )  # fmt: skip
         write_csv_atomic(tmp / "curves.csv", frame, record)
-    print(f"{args.formulation}: validated against {len(ids)} test(s) -> {out}")
-    return 0
+    return ids
 
 
-def _sensitivity(args: argparse.Namespace) -> int:
+def sensitivity_study(
+    cfg: WorkflowConfig, formulation: str, calibration: str | Path, out_dir: str | Path
+) -> pd.DataFrame:
+    """One-at-a-time (Figs 5.4-5.6) and Sobol sensitivity of a calibration (Ch. 5.5).
+
+    Perturbs the calibrated parameters one at a time and computes Sobol indices of the
+    first and stabilized peak stress, the cumulative energy and the residual strain, on
+    the strain levels of the formulation's first virgin cyclic test; writes
+    ``oat_curves.csv``, ``oat_peaks.csv`` and ``sobol.csv`` to ``out_dir``. Returns the
+    one-at-a-time peaks.
+    """
     from mechanics.sensitivity import one_at_a_time, sobol_indices
 
-    cfg = load_config(args.config)
     options = settings(cfg)["sensitivity"]
-    result, result_path = _load_result(args.calibration)
-    ids = formulation_tests(cfg, args.formulation, ["cyclic"])
+    result, result_path = load_result(calibration)
+    ids = formulation_tests(cfg, formulation, ["cyclic"])
     if not ids:
         raise InputError(
-            f"no virgin cyclic test of formulation '{args.formulation}' for the strain levels",
+            f"no virgin cyclic test of formulation '{formulation}' for the strain levels",
             cfg.config["tests"],
         )
     row = cfg.test(ids[0])
@@ -396,10 +376,8 @@ def _sensitivity(args: argparse.Namespace) -> int:
         **levels,
     )
     record = provenance([result_path], {"sensitivity": options, "levels": levels})
-    out = Path(args.out_dir)
-    with atomic_directory(out) as tmp:
+    with atomic_directory(Path(out_dir)) as tmp:
         write_csv_atomic(tmp / "oat_curves.csv", curves, record)
         write_csv_atomic(tmp / "oat_peaks.csv", peaks, record)
         write_csv_atomic(tmp / "sobol.csv", sobol, record)
-    print(f"{args.formulation}: sensitivity of {peaks['parameter'].nunique()} parameters -> {out}")
-    return 0
+    return peaks

@@ -1,22 +1,27 @@
-"""Sub-command ``compax fe-specimen``: the calibrated model in an FE model of the test.
+"""The FE stage: the calibrated model in an FE model of the specimen test (issue 21).
 
-For one formulation and its calibration (``result.json`` of ``compax calibrate``) it
-simulates the formulation's cyclic test programme on the specimen of the sheets, between
-platens of the configured condition, and writes one output folder atomically, every file
-with its provenance.
+For one formulation and its calibration (``result.json`` of ``compax calibrate``)
+:func:`specimen_study` simulates the formulation's cyclic test programme on the specimen
+of the sheets, between platens of the configured condition, and writes one output folder
+atomically, every file with its provenance. ``compax fe-specimen`` calls it.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 from pathlib import Path
+from typing import Any
 
 import xarray as xr
 
 from pipeline._errors import InputError
-from pipeline.config import load_config
+from pipeline.calibration import load_result
+from pipeline.config import WorkflowConfig
+from pipeline.fe._bias import bias_table
+from pipeline.fe._calibration import corrected_calibration
+from pipeline.fe._grid import ct_grid
+from pipeline.fe._settings import cyclic_programme, fe_settings, tessellation_geometry
 from pipeline.io import (
     atomic_directory,
     provenance,
@@ -26,80 +31,62 @@ from pipeline.io import (
 )
 from pipeline.io._provenance import provenance_json
 
-#: CLI flag -> key of the ``fe:`` config block; a given flag overrides the config.
-_OVERRIDES = {
-    "n_radial": "n_radial",
-    "n_axial": "n_axial",
-    "strain_step": "strain_step",
-    "platens": "platens",
-    "max_corrections": "max_corrections",
-}
 
+def specimen_study(
+    cfg: WorkflowConfig,
+    formulation: str,
+    results: str | Path,
+    calibration: str | Path,
+    out_dir: str | Path,
+    *,
+    overrides: dict[str, Any] | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """FE and homogeneous runs of a formulation's test programme, written to ``out_dir``.
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``fe-specimen`` to the ``compax`` parser."""
-    parser = subparsers.add_parser(
-        "fe-specimen",
-        help="FE model of the specimen test with a calibrated material (issue 21)",
-        description="Simulate the cyclic test programme of one formulation (strain levels "
-        "and cycles from the test sheet, specimen height and diameter from the specimen "
-        "sheet) with the calibrated endochronic-damage material on an axisymmetric FE "
-        "model between rigid platens, and the homogeneous response on the same path. "
-        "Write to --out-dir: curves.nc (homogeneous and FE nominal curves), fields.nc and "
-        "vtu/ (fields at the turning points, ParaView series fields.pvd), bias.csv "
-        "(per-cycle peak, valley, apparent stiffness, dissipated energy, homogeneous vs FE, "
-        "% difference), corrected_parameters.csv, correction_history.csv, "
-        "corrected_result.json and correction.json (the FE-corrected calibration) and "
-        "tessellation.nc (FE fields on the CT tessellation grid). Mesh, strain step, "
-        "platens and the correction loop come from the config block fe: "
-        "(config/schema/config.schema.json documents each option and its default); the "
-        "flags below override it.",
-    )
-    parser.add_argument("--config", default="config/config.yaml", help="workflow config")
-    parser.add_argument("--formulation", required=True, help="formulation name, e.g. 85-15")
-    parser.add_argument("--results", default="results", help="results folder of the workflow")
-    parser.add_argument("--calibration", required=True, help="result.json of `calibrate`")
-    parser.add_argument("--out-dir", required=True, help="output folder")
-    parser.add_argument(
-        "--n-radial", type=int, help="mesh cells along the radius, >= 4 (fe.n_radial)"
-    )
-    parser.add_argument(
-        "--n-axial", type=int, help="mesh cells along the half height, >= 4 (fe.n_axial)"
-    )
-    parser.add_argument(
-        "--strain-step", type=float, help="nominal strain per FE increment (fe.strain_step)"
-    )
-    parser.add_argument(
-        "--platens",
-        choices=["bonded", "frictionless"],
-        help="platen condition of the FE model (fe.platens)",
-    )
-    parser.add_argument(
-        "--max-corrections",
-        type=int,
-        help="recalibrations of the FE-corrected calibration at most (fe.max_corrections)",
-    )
-    parser.add_argument(
-        "--progress",
-        action=argparse.BooleanOptionalAction,
-        default=True,
-        help="progress bars of the FE runs on stderr (default: on)",
-    )
-    parser.set_defaults(func=_fe_specimen)
+    Simulates the cyclic test programme of the formulation (strain levels and cycles from
+    the test sheet, specimen height and diameter from the specimen sheet) with the
+    calibrated endochronic-damage material on an axisymmetric FE model between rigid
+    platens, and the homogeneous response on the same path. Writes ``curves.nc``
+    (homogeneous and FE nominal curves), ``fields.nc`` and ``vtu/`` (fields at the turning
+    points), ``bias.csv`` (per-cycle metrics, homogeneous vs FE), the FE-corrected
+    calibration (``corrected_parameters.csv``, ``correction_history.csv``,
+    ``corrected_result.json``, ``correction.json``) and ``tessellation.nc`` (FE fields on
+    the CT tessellation grid).
 
+    Parameters
+    ----------
+    cfg : WorkflowConfig
+    formulation : str
+        Formulation name, e.g. ``"85-15"``.
+    results : str or Path
+        Results folder of the workflow (the test stage's curves).
+    calibration : str or Path
+        ``result.json`` of :func:`pipeline.calibration.calibrate_formulation`.
+    out_dir : str or Path
+        Output folder, written atomically.
+    overrides : dict, optional
+        Options of the ``fe:`` config block that replace the configured ones.
+    progress : bool
+        Progress bars of the FE runs on stderr.
 
-def _fe_specimen(args: argparse.Namespace) -> int:
+    Returns
+    -------
+    dict
+        ``options`` (the resolved ``fe:`` block), ``bias`` (the bias table) and
+        ``corrected`` (the :class:`mechanics.fe.CorrectedCalibration`).
+
+    Raises
+    ------
+    InputError
+        Bad settings or mesh (named as ``fe: ...`` in the config file), a missing test
+        programme, or a calibration that cannot be read.
+    """
     from mechanics import cyclic_path
     from mechanics.fe import CorrectionOptions, SpecimenError, SpecimenOptions, specimen_mesh
-    from pipeline._cli_calibration import _load_result
-    from pipeline.fe import ct_grid, cyclic_programme, fe_settings, tessellation_geometry
 
-    cfg = load_config(args.config)
-    options = fe_settings(cfg)
-    for flag, key in _OVERRIDES.items():
-        if getattr(args, flag) is not None:
-            options[key] = getattr(args, flag)
-    programme = cyclic_programme(cfg, args.formulation)
+    options = {**fe_settings(cfg), **(overrides or {})}
+    programme = cyclic_programme(cfg, formulation)
     grid_geometry = tessellation_geometry(cfg, programme["specimen_id"], programme["diameter_mm"])
     # settings and mesh first: bad ones fail before the calibration is read or anything runs
     try:
@@ -127,7 +114,7 @@ def _fe_specimen(args: argparse.Namespace) -> int:
         )
     except SpecimenError as error:
         raise InputError(f"fe: {error}", cfg.path) from None
-    initial, result_path = _load_result(args.calibration)
+    initial, result_path = load_result(calibration)
     strain = cyclic_path(
         programme["strain_max"],
         programme["strain_min"],
@@ -135,34 +122,29 @@ def _fe_specimen(args: argparse.Namespace) -> int:
         step=correction.strain_step,
     )
     try:
-        outputs = _simulate(cfg, args, initial, result_path, programme, strain, mesh, correction)
+        outputs = _simulate(
+            cfg, Path(results), initial, result_path, programme, strain, mesh, correction, progress
+        )
         outputs["grid"] = ct_grid(outputs["specimen"], grid_geometry, programme["n_cycles"])
     except SpecimenError as error:
         raise InputError(f"fe: {error}", cfg.path) from None
     sheets = [cfg.path, *(cfg.config[k] for k in ("specimens", "tests", "scans"))]
     record = provenance(
         [result_path, *sheets, *outputs["inputs"]],
-        {"fe": options, "formulation": args.formulation, "programme": programme,
+        {"fe": options, "formulation": formulation, "programme": programme,
          "tessellation": grid_geometry},
     )  # fmt: skip
     outputs["grid"].attrs["tessellation_scale"] = grid_geometry["scale"]
-    _write(Path(args.out_dir), outputs, record, correction)
-    bias = outputs["bias"]
-    corrected = outputs["corrected"]
-    print(
-        f"{args.formulation}: {options['platens']} FE vs homogeneous, cycle 1 peak "
-        f"{bias['peak_stress_MPa_difference_pct'].iloc[0]:+.2f} %; corrected calibration "
-        f"{'converged' if corrected.converged else 'NOT converged'} after "
-        f"{corrected.n_iterations} recalibration(s) -> {args.out_dir}"
-    )
-    return 0
+    _write(Path(out_dir), outputs, record, correction)
+    return {"options": options, "bias": outputs["bias"], "corrected": outputs["corrected"]}
 
 
-def _simulate(cfg, args, initial, result_path, programme, strain, mesh, correction) -> dict:
+def _simulate(
+    cfg, results, initial, result_path, programme, strain, mesh, correction, progress
+) -> dict:
     """The FE and homogeneous runs, the bias table and the corrected calibration."""
     from mechanics.fe import simulate_specimen
     from mechanics.material import EndochronicDamage, homogeneous_uniaxial
-    from pipeline.fe import bias_table, corrected_calibration
 
     height, diameter = programme["height_mm"], programme["diameter_mm"]
     material = EndochronicDamage(initial.parameters, bulk_modulus=0.0)
@@ -174,7 +156,7 @@ def _simulate(cfg, args, initial, result_path, programme, strain, mesh, correcti
         platens=correction.platens,
         mesh=mesh,
         options=correction.specimen,
-        progress=args.progress,
+        progress=progress,
     )
     homogeneous = homogeneous_uniaxial(material, strain)
     fe_stress = specimen.curve["stress_MPa"].values
@@ -183,11 +165,11 @@ def _simulate(cfg, args, initial, result_path, programme, strain, mesh, correcti
     )
     corrected, inputs = corrected_calibration(
         cfg,
-        Path(args.results),
+        results,
         initial,
         result_path,
         correction,
-        progress=args.progress,
+        progress=progress,
     )
     return {
         "specimen": specimen,

@@ -1,4 +1,5 @@
-"""Sub-commands of the test stage: ``demo-data``, ``reduce-test``, ``summarize-tests``."""
+"""Sub-commands of the mechanical-test stage: ``demo-data``, ``reduce-test``,
+``summarize-tests`` (:mod:`pipeline.mechanical`, :mod:`pipeline.synthetic.demo`)."""
 
 from __future__ import annotations
 
@@ -51,7 +52,7 @@ def _demo_data(args: argparse.Namespace) -> int:
 
 
 def _reduce_test(args: argparse.Namespace) -> int:
-    from pipeline.reduction import reduce_test
+    from pipeline.mechanical import reduce_test
 
     summary = reduce_test(load_config(args.config), args.test, args.out_dir)
     for notice in summary.get("notices", []):
@@ -61,7 +62,7 @@ def _reduce_test(args: argparse.Namespace) -> int:
 
 
 def _summarize_tests(args: argparse.Namespace) -> int:
-    from pipeline.reduction import summarize_tests
+    from pipeline.mechanical import summarize_tests
 
     tables = summarize_tests(load_config(args.config), args.results)
     print(f"summarized {len(tables['summary'])} tests -> {args.results}")

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from pipeline._cyclic_signal import as_curve, initial_loading_end, noise_sigma
 from pipeline._errors import InputError
+from pipeline.mechanical._signal import as_curve, initial_loading_end, noise_sigma
 
 ULTIMATE_DROP_FRACTION = 0.01
 """Default confirming drop of the ultimate strength, as a fraction of the maximum stress."""
