@@ -94,3 +94,64 @@ def test_snakemake_validate_wrapper_names_field(config_dir):
     with pytest.raises(InputError) as info:
         read_validated_sheet("config/specimens.tsv", schema, "specimens", validate)
     assert "85-00-04" in str(info.value) and "diameter_mm" in str(info.value)
+
+
+def _options(schema: dict, path: tuple = ()) -> list[tuple]:
+    """Every option of the config schema below a top-level block, as a key path."""
+    found = []
+    for name, sub in schema.get("properties", {}).items():
+        here = (*path, name)
+        if path:
+            found.append(here)
+        found += _options(sub, here)
+    return found
+
+
+def test_every_option_has_a_documented_default_in_the_schema():
+    import json
+
+    schema = json.loads((REPO / "config/schema/config.schema.json").read_text())
+    options = _options(schema)
+    assert len(options) > 50
+    for path in options:
+        node = schema
+        for key in path:
+            node = node["properties"][key]
+        assert "default" in node and node.get("description"), path
+
+
+def test_load_config_fills_the_defaults_as_snakemake_validate(config_dir):
+    """A config that sets only the sheets: the command line and the Snakefile resolve the
+    same options, all from the schema."""
+    import yaml
+
+    from pipeline.config import schema_default
+
+    (config_dir / "config.yaml").write_text(
+        "specimens: config/specimens.tsv\ntests: config/tests.tsv\nscans: config/scans.tsv\n"
+        "formulations: config/formulations.yaml\nresults: results\n"
+    )
+    resolved = load_config("config/config.yaml").config
+    expected = yaml.safe_load((config_dir / "config.yaml").read_text())
+    validate(expected, str(REPO / "config/schema/config.schema.json"))
+    assert resolved == expected
+    assert resolved["ct"]["drop_top"] == resolved["ct"]["drop_bottom"] == 2
+    assert resolved["ct"]["tessellation"]["n_sectors"] == schema_default(
+        "ct", "tessellation", "n_sectors"
+    )
+    assert schema_default("ct", "phantoms", "any-scan", "shape") == [48, 128, 128]
+
+
+def test_command_line_defaults_are_the_schema_defaults():
+    from pipeline.cli import build_parser
+    from pipeline.config import schema_default
+
+    parser = build_parser()
+    outputs = ("labels", "thresholds", "summary", "histogram-png", "axial-png", "transverse-png")
+    segment = parser.parse_args(["ct-segment", "s", *(f"--{k}=x" for k in outputs)])
+    assert segment.drop_top == schema_default("ct", "drop_top")
+    assert segment.drop_bottom == schema_default("ct", "drop_bottom")
+    assert segment.method == schema_default("ct", "method")
+    compare = parser.parse_args(["ct-compare", "a.nc", "--profiles-csv=p", "--differences-csv=d",
+                                 "--figure-dir=f"])  # fmt: skip
+    assert compare.n_boot == schema_default("ct", "comparison", "n_boot")
