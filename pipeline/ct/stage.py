@@ -284,8 +284,14 @@ def ct_segment(
         segment_scan,
         survey_scan,
     )
-    from pipeline.io import atomic_path, provenance, write_csv_atomic, write_json_atomic
-    from pipeline.io._provenance import atomic_directory, provenance_json
+    from pipeline.io import (
+        atomic_directory,
+        atomic_path,
+        provenance,
+        write_csv_atomic,
+        write_json_atomic,
+    )
+    from pipeline.io._provenance import provenance_json
     from pipeline.io.ct_labels import is_zarr
     from pipeline.io.ct_stack import open_stack
 
