@@ -40,8 +40,6 @@ PACKING_MAX_LINES = 600
 BEING_FIXED = frozenset(
     {
         ("private_names", "contact/packing/_die.py"),
-        ("private_names", "pipeline/_cli_fe.py"),
-        ("private_names", "pipeline/report/_fe.py"),
         ("file_size", "contact/packing/_solver.py"),
         ("file_size", "contact/packing/_jamming.py"),
         ("measurements", "contact/packing/_contacts.py"),

@@ -30,7 +30,8 @@ _LABELS = {
 }
 
 
-def _save(fig: plt.Figure, path: Path) -> str:
+def save_figure(fig: plt.Figure, path: Path) -> str:
+    """Save a report figure (reproducible PNG metadata), close it, and return its name."""
     fig.tight_layout()
     fig.savefig(path, dpi=110, metadata={"Software": "compax", "Creation Time": None})
     plt.close(fig)
@@ -64,7 +65,7 @@ def _fit_figure(name: str, curves: pd.DataFrame, offset: float, path: Path) -> s
         ax.set_ylabel("nominal stress (MPa)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _cycles_figure(name: str, cycles: pd.DataFrame, path: Path) -> str:
@@ -81,7 +82,7 @@ def _cycles_figure(name: str, cycles: pd.DataFrame, path: Path) -> str:
         ax.set_title(f"{name} ({letter})")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _validation_figure(name: str, curves: pd.DataFrame, path: Path) -> str:
@@ -98,7 +99,7 @@ def _validation_figure(name: str, curves: pd.DataFrame, path: Path) -> str:
     ax.set_ylabel("nominal stress (MPa)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _oat_figure(name: str, curves: pd.DataFrame, peaks: pd.DataFrame, path: Path) -> str:
@@ -129,7 +130,7 @@ def _oat_figure(name: str, curves: pd.DataFrame, peaks: pd.DataFrame, path: Path
     for ax in list(axes.flat)[len(params) :]:
         ax.axis("off")
     fig.suptitle(f"{name}: one-at-a-time sensitivity (Figs 5.4–5.6)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _sobol_figure(name: str, sobol: pd.DataFrame, path: Path) -> str:
@@ -146,7 +147,7 @@ def _sobol_figure(name: str, sobol: pd.DataFrame, path: Path) -> str:
         ax.grid(alpha=0.3, axis="y")
         ax.legend(fontsize=7)
     fig.suptitle(f"{name}: Sobol indices")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _html(frame: pd.DataFrame) -> str:

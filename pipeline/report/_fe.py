@@ -23,7 +23,7 @@ import xarray as xr  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from pipeline.report._calibration import _save  # noqa: E402
+from pipeline.report._calibration import save_figure  # noqa: E402
 
 PERCENT = 100.0
 
@@ -106,7 +106,7 @@ def _shape_figure(name: str, fields: xr.Dataset, peaks, path: Path) -> str:
         ax.set_aspect("equal")
         ax.autoscale_view()
     axes[0].set_ylabel("z (mm) from the mid-plane")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _field_figure(name: str, fields: xr.Dataset, peaks, path: Path) -> str:
@@ -185,7 +185,7 @@ def _curve_figure(name: str, curves: xr.Dataset, bias: pd.DataFrame, path: Path)
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _grid_figure(name: str, grid: xr.Dataset, ct: pd.DataFrame | None, path: Path) -> str:
@@ -237,7 +237,7 @@ def _grid_figure(name: str, grid: xr.Dataset, ct: pd.DataFrame | None, path: Pat
         ax.set_xlabel("ring (from the axis)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _ct_change(results: Path, specimen_id: str, n_discs: int) -> pd.DataFrame | None:
