@@ -249,7 +249,7 @@ def sobol_indices(
             low, high = max(low, 1.0), min(max(high, 1.0 + 1e-9), params.c)
         bounds.append([low, high])
     problem = {"num_vars": len(names), "names": names, "bounds": bounds}
-    X = sample.sample(problem, n_samples, calc_second_order=False, seed=seed)
+    X = sample.sample(problem, n_samples, calc_second_order=False, seed=seed + 1)
     Y = np.array(
         [
             list(
@@ -272,7 +272,9 @@ def sobol_indices(
                 key: np.full(len(names), np.nan) for key in ("S1", "S1_conf", "ST", "ST_conf")
             }
         else:
-            indices = analyze.analyze(problem, y, calc_second_order=False, seed=seed)
+            # SALib seeds its bootstrap only for a truthy seed (seed=0 would leave the
+            # confidence intervals to the global NumPy generator): shift by one.
+            indices = analyze.analyze(problem, y, calc_second_order=False, seed=seed + 1)
         for i, name in enumerate(names):
             rows.append(
                 {

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from mechanics import cyclic_path, presets, simulate_uniaxial
@@ -85,6 +86,16 @@ def test_sobol_indices_of_inert_parameters_vanish():
     first = table[table["output"] == "first_peak_MPa"].set_index("parameter")
     assert abs(first.loc["s", "ST"]) < 1e-12 and abs(first.loc["beta_s", "ST"]) < 1e-12
     assert first.loc["c", "ST"] > 0.5
+
+
+def test_sobol_indices_are_reproducible_with_seed_zero():
+    """The bootstrap confidence intervals too: SALib leaves them unseeded for seed 0."""
+    params = presets.load("85-15")
+    tables = [
+        sobol_indices(params, n_samples=4, seed=0, names=["c", "beta_c"], **LEVELS)
+        for _ in range(2)
+    ]
+    pd.testing.assert_frame_equal(tables[0], tables[1])
 
 
 def test_bad_options_are_rejected():
