@@ -249,7 +249,7 @@ def sobol_indices(
             low, high = max(low, 1.0), min(max(high, 1.0 + 1e-9), params.c)
         bounds.append([low, high])
     problem = {"num_vars": len(names), "names": names, "bounds": bounds}
-    X = sample.sample(problem, n_samples, calc_second_order=False, seed=seed + 1)
+    X = sample.sample(problem, n_samples, calc_second_order=False, seed=seed)
     Y = np.array(
         [
             list(
