@@ -149,7 +149,7 @@ def _update_point(
     ``forced``: -1 decides the reversal of Eq. 5.34 from F; 0 or 1 impose no reversal or a
     reversal at this step.
     """
-    (C, Cb, dCb, Q, cv, lc, fv, f1, f2, tw, A, X, Y, Ye, Sh, St, g, M, T, v6b) = w
+    (C, Cb, dCb, Q, cv, lc, fv, f1, f2, taylor, half_f2, A, X, Y, Ye, Sh, St, g, M, v6b) = w
     N = bmu.shape[0]
 
     # Kinematics: C = F^T F, J = det F, C-bar = J^(-2/3) C (Ch. 5.2.1).
@@ -236,7 +236,7 @@ def _update_point(
     eigh3(Cb, cv, Q)
     for a in range(3):
         lc[a] = math.log(cv[a])
-    matrix_function(cv, lc, mu_e, beta_e, False, fv, f1, f2, tw)
+    matrix_function(cv, lc, mu_e, beta_e, 0, False, fv, f1, f2, taylor, half_f2)
     for a in range(3):
         for b in range(3):
             A[a, b] = 0.0
@@ -256,7 +256,9 @@ def _update_point(
     inv3 = 1.0 / 3.0
     for j in range(N):
         off = N_HEADER + PER_BRANCH * j
-        matrix_function(cv, lc, bmu[j], bbeta[j], tangent and not literal, fv, f1, f2, tw)
+        matrix_function(
+            cv, lc, bmu, bbeta, j, tangent and not literal, fv, f1, f2, taylor, half_f2
+        )
         h = dz * inv_2gamma[j]
         # Driving stress of branch j in the eigenbasis: f_j(C-bar) (thesis-consistent form)
         # or J^(-2/3) DEV f_j(C-bar) (literal Eq. 5.20).
@@ -364,7 +366,7 @@ def _update_point(
 
     if tangent and not literal:
         consistent_tangent(
-            F, Q, cv, A, g, M, T, trA, j23, J, pvol, kappa, omD, dD, phi, isochoric_phi, Sh,
+            F, Q, cv, A, g, M, trA, j23, J, pvol, kappa, omD, dD, phi, isochoric_phi, Sh,
             dPdF, w2,
         )  # fmt: skip
     return 0
@@ -436,7 +438,8 @@ def _work():
         np.empty(3),  # fv
         np.empty((3, 3)),  # f1
         np.empty((3, 3, 3)),  # f2
-        np.empty(11),  # tw
+        np.empty(8),  # taylor
+        np.empty(3),  # half_f2
         np.empty((3, 3)),  # A
         np.empty((3, 3)),  # X
         np.empty((3, 3)),  # Y
@@ -445,7 +448,6 @@ def _work():
         np.empty((3, 3)),  # St
         np.empty((3, 3)),  # g
         np.empty((6, 6)),  # M
-        np.empty((3, 3, 3, 3)),  # T
         np.empty(6),  # v6b
     )
 
@@ -489,7 +491,7 @@ def _update_points(
     tangent, literal : bool
         Compute the tangent; use the literal form (DEV inside Eq. 5.20) instead of the
         thesis-consistent one (DEV of the assembled branch stress).
-    mu_e, beta_e : (M,) float64 ndarray
+    mu_e, beta_e : (1, M) float64 ndarray
         Elastic Ogden branch, :math:`\beta = \alpha/2 - 1`.
     bmu, bbeta : (N, P) float64 ndarray
         Endochronic branches.

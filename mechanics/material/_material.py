@@ -178,8 +178,8 @@ class EndochronicDamage:
         branch_mu = np.array(parameters.branch_mu, dtype=np.float64).reshape(N, P)
         branch_alpha = np.array(parameters.branch_alpha, dtype=np.float64).reshape(N, P)
         self._arguments = (
-            np.array(parameters.mu, dtype=np.float64),
-            exponents(parameters.alpha),
+            np.array(parameters.mu, dtype=np.float64).reshape(1, -1),
+            exponents(parameters.alpha).reshape(1, -1),
             branch_mu,
             exponents(branch_alpha),
             1.0 / np.array(parameters.branch_moduli, dtype=np.float64).reshape(N),

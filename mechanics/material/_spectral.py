@@ -107,31 +107,32 @@ def eigh3(A, w, Q):
 
 
 @njit(**_JIT)
-def _derivatives(x, mu, beta, n, out):
-    """f^(k)(x) for k = 0..n of f(c) = sum_i mu_i c^beta_i, into out[0..n]."""
+def _derivatives(x, mu, beta, row, n, out):
+    """f^(k)(x) for k = 0..n of f(c) = sum_i mu_i c^beta_i (row ``row`` of mu, beta), into
+    out[0..n]."""
     for k in range(n + 1):
         out[k] = 0.0
     lx = math.log(x)
-    for i in range(mu.shape[0]):
-        term = mu[i] * math.exp(beta[i] * lx)
+    for i in range(mu.shape[1]):
+        term = mu[row, i] * math.exp(beta[row, i] * lx)
         for k in range(n + 1):
             out[k] += term
-            term *= (beta[i] - k) / x
+            term *= (beta[row, i] - k) / x
 
 
 @njit(**_JIT)
-def _first_difference(ca, cb, fa, fb, mu, beta, work):
+def _first_difference(ca, cb, fa, fb, mu, beta, row, work):
     if abs(ca - cb) > _F1_TAYLOR * max(ca, cb):
         return (fa - fb) / (ca - cb)
     # f[a, b] = sum over odd k of f^(k)(m) d^(k-1) / k!, d = (a - b)/2.
     m = 0.5 * (ca + cb)
     d2 = (0.5 * (ca - cb)) ** 2
-    _derivatives(m, mu, beta, 7, work)
+    _derivatives(m, mu, beta, row, 7, work)
     return work[1] + d2 * (work[3] / 6.0 + d2 * (work[5] / 120.0 + d2 * work[7] / 5040.0))
 
 
 @njit(**_JIT)
-def _second_difference(lo, mid, hi, f1_lm, f1_mh, f2_hint, mu, beta, work):
+def _second_difference(lo, mid, hi, f1_lm, f1_mh, f2_hint, mu, beta, row, work):
     """f[lo, mid, hi] for lo <= mid <= hi; f2_hint = f''(lo)/2 (all three equal)."""
     if hi - lo > _F2_TAYLOR * hi:
         return (f1_mh - f1_lm) / (hi - lo)
@@ -149,7 +150,7 @@ def _second_difference(lo, mid, hi, f1_lm, f1_mh, f2_hint, mu, beta, work):
     h3 = p3 / 3.0
     h4 = (p2 * h2 + p4) / 4.0
     h5 = (p2 * h3 + p3 * h2 + p5) / 5.0
-    _derivatives(m, mu, beta, 7, work)
+    _derivatives(m, mu, beta, row, 7, work)
     return (
         work[2] / 2.0
         + work[4] / 24.0 * h2
@@ -160,15 +161,18 @@ def _second_difference(lo, mid, hi, f1_lm, f1_mh, f2_hint, mu, beta, work):
 
 
 @njit(**_JIT)
-def matrix_function(c, logc, mu, beta, second, f, f1, f2, work):
+def matrix_function(c, logc, mu, beta, row, second, f, f1, f2, taylor, half_f2):
     r"""Values and divided differences of :math:`f(c) = \sum_i \mu_i c^{\beta_i}`.
 
     Parameters
     ----------
     c, logc : (3,) float64 ndarray
         Eigenvalues :math:`c_1 \le c_2 \le c_3` (ascending, > 0) and their logarithms.
-    mu, beta : (P,) float64 ndarray
-        :math:`\mu_i` and :math:`\beta_i = \alpha_i/2 - 1`.
+    mu, beta : (R, P) float64 ndarray
+        :math:`\mu_i` and :math:`\beta_i = \alpha_i/2 - 1`, one function per row.
+    row : int
+        The row of ``mu`` and ``beta`` to use (a row index, not a view: a view costs a
+        reference count per call in numba).
     second : bool
         Also fill ``f2`` (needed by the tangent only).
     f : (3,) float64 ndarray
@@ -177,25 +181,24 @@ def matrix_function(c, logc, mu, beta, second, f, f1, f2, work):
         Receives :math:`f^{[1]}(c_a, c_b)` (symmetric; :math:`f'(c_a)` on the diagonal).
     f2 : (3, 3, 3) float64 ndarray
         Receives :math:`f^{[2]}(c_a, c_k, c_b)`, symmetric in its three indices.
-    work : (11,) float64 ndarray
+    taylor, half_f2 : (8,), (3,) float64 ndarray
         Scratch.
     """
-    taylor = work[:8]
-    half_f2 = work[8:11]
     for a in range(3):
         value = 0.0
         slope = 0.0
         curve = 0.0
-        for i in range(mu.shape[0]):
-            term = mu[i] * math.exp(beta[i] * logc[a])
+        for i in range(mu.shape[1]):
+            b = beta[row, i]
+            term = mu[row, i] * math.exp(b * logc[a])
             value += term
-            slope += beta[i] * term
-            curve += beta[i] * (beta[i] - 1.0) * term
+            slope += b * term
+            curve += b * (b - 1.0) * term
         f[a] = value
         f1[a, a] = slope / c[a]
         half_f2[a] = 0.5 * curve / (c[a] * c[a])
     for a, b in ((0, 1), (0, 2), (1, 2)):
-        value = _first_difference(c[a], c[b], f[a], f[b], mu, beta, taylor)
+        value = _first_difference(c[a], c[b], f[a], f[b], mu, beta, row, taylor)
         f1[a, b] = value
         f1[b, a] = value
     if not second:
@@ -205,7 +208,7 @@ def matrix_function(c, logc, mu, beta, second, f, f1, f2, work):
         for k in range(a, 3):
             for b in range(k, 3):
                 value = _second_difference(
-                    c[a], c[k], c[b], f1[a, k], f1[k, b], half_f2[a], mu, beta, taylor
+                    c[a], c[k], c[b], f1[a, k], f1[k, b], half_f2[a], mu, beta, row, taylor
                 )
                 f2[a, k, b] = value
                 f2[a, b, k] = value

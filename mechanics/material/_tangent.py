@@ -16,16 +16,18 @@ import numpy as np
 from numba import njit
 
 _SQRT2 = math.sqrt(2.0)
-# Mandel order of the symmetric index pairs, and the weights 1 or sqrt(2).
-_IA = np.array([0, 1, 2, 1, 0, 0])
-_IB = np.array([0, 1, 2, 2, 2, 1])
-_W = np.array([1.0, 1.0, 1.0, _SQRT2, _SQRT2, _SQRT2])
+# Mandel order of the symmetric index pairs, and the weights 1 or sqrt(2). Tuples, not
+# arrays: numba indexes a global tuple in registers, a global array through a reference
+# count per access.
+_IA = (0, 1, 2, 1, 0, 0)
+_IB = (0, 1, 2, 2, 2, 1)
+_W = (1.0, 1.0, 1.0, _SQRT2, _SQRT2, _SQRT2)
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract"}}
 
 
 @njit(**_JIT)
 def consistent_tangent(
-    F, Q, cv, A, g, M, T, trA, j23, J, pvol, kappa, omD, dD, phi, isochoric_phi, S_ref, dPdF, w2
+    F, Q, cv, A, g, M, trA, j23, J, pvol, kappa, omD, dD, phi, isochoric_phi, S_ref, dPdF, w2
 ):
     r"""dP/dF of the thesis-consistent form from the fictitious tangent M = 2 dA/dC-bar.
 
@@ -44,114 +46,105 @@ def consistent_tangent(
     \mathbb C_{AJBL}`.
     """
     inv3 = 1.0 / 3.0
+    ci, siso, s0, rowc, colc, rvec, cvec, Ct, G, U, V = w2
     # Elementwise part 2 g of the fictitious tangent.
     for I in range(6):
         M[I, I] += 2.0 * g[_IA[I], _IB[I]]
-    ci, cc, siso, s0, rowc, colc, Ct, G, T1, T2 = w2
-    # Eigenbasis vectors (Mandel; C-bar and its inverse are diagonal there).
-    for I in range(6):
-        ci[I] = 0.0
-        cc[I] = 0.0
-        rowc[I] = 0.0
-        colc[I] = 0.0
+    # In the eigenbasis C-bar and its inverse are diagonal: their Mandel vectors have only
+    # the first three components, cv and ci.
     for a in range(3):
         ci[a] = 1.0 / cv[a]
-        cc[a] = cv[a]
     for I in range(6):
         a, b = _IA[I], _IB[I]
         value = j23 * A[a, b]
-        if a == b:
-            value -= j23 * inv3 * trA / cv[a]
+        if I < 3:
+            value -= j23 * inv3 * trA * ci[a]
         siso[I] = _W[I] * value
-        s0[I] = siso[I] + (J * pvol * j23 / cv[a] if a == b else 0.0)
+        s0[I] = siso[I] + (J * pvol * j23 * ci[a] if I < 3 else 0.0)
     # P : M : P^T = M - 1/3 ci (cc^T M) - 1/3 (M cc) ci^T + 1/9 (cc^T M cc) ci ci^T
     for K in range(6):
-        for I in range(6):
-            rowc[K] += cc[I] * M[I, K]
-            colc[K] += M[K, I] * cc[I]
-    ccMcc = 0.0
-    for I in range(6):
-        ccMcc += rowc[I] * cc[I]
+        rowc[K] = cv[0] * M[0, K] + cv[1] * M[1, K] + cv[2] * M[2, K]
+        colc[K] = M[K, 0] * cv[0] + M[K, 1] * cv[1] + M[K, 2] * cv[2]
+    ccMcc = rowc[0] * cv[0] + rowc[1] * cv[1] + rowc[2] * cv[2]
     j43 = j23 * j23
-    Cinv_scale = j23  # C^-1 = J^(-2/3) C-bar^-1
     ptilde = pvol + J * kappa
+    # Everything but M and the diagonal terms is a sum of outer products with ci (nonzero in
+    # its first three components): omD (ci x r + c x ci) with
+    #   r = -1/3 j43 (cc^T M) - 2/3 J^(-2/3) S_iso + h/2 ci,   c likewise with (M cc),
+    #   h = j43 (ccMcc/9 - 2/9 tr A + J p~)   [(2/3) tr(A) P-tilde, volumetric J p~ C^-1 x C^-1],
+    # plus the diagonal (2/3 tr A - 2 J p) j43 C-bar^-1 (.) C-bar^-1, and the damage term
+    # -2 dD/dphi S_0 x dphi/dC (dphi/dC nonzero in its first three components).
+    half_h = 0.5 * j43 * (ccMcc / 9.0 - (2.0 / 9.0) * trA + J * ptilde)
+    for I in range(6):
+        rvec[I] = omD * (-inv3 * j43 * rowc[I] - (2.0 / 3.0) * j23 * siso[I])
+        cvec[I] = omD * (-inv3 * j43 * colc[I] - (2.0 / 3.0) * j23 * siso[I])
+    for a in range(3):
+        rvec[a] += omD * half_h * ci[a]
+        cvec[a] += omD * half_h * ci[a]
+    diag = omD * j43 * ((2.0 / 3.0) * trA - 2.0 * J * pvol)
+    scale = omD * j43
     for I in range(6):
         for K in range(6):
-            value = (
-                M[I, K]
-                - inv3 * ci[I] * rowc[K]
-                - inv3 * colc[I] * ci[K]
-                + ccMcc / 9.0 * ci[I] * ci[K]
-            ) * j43
-            # (2/3) tr(A) P-tilde, P-tilde = J^(-4/3) (C-bar^-1 (.) C-bar^-1 - 1/3 ci ci)
-            odot = 0.0
-            if I == K:
-                odot = ci[_IA[I]] * ci[_IB[I]]
-            value += (2.0 / 3.0) * trA * j43 * (odot - inv3 * ci[I] * ci[K])
-            value -= (2.0 / 3.0) * Cinv_scale * (ci[I] * siso[K] + siso[I] * ci[K])
-            # Volumetric: J p~ C^-1 x C^-1 - 2 J p C^-1 (.) C^-1.
-            value += J * ptilde * j43 * ci[I] * ci[K] - 2.0 * J * pvol * j43 * odot
-            value *= omD
-            # Damage: -2 dD/dphi S_0 x dphi/dC.
-            if isochoric_phi:
-                dphi = j23 * (cc[K] - phi * phi / 3.0 * ci[K]) / phi
-            else:
-                dphi = cc[K] / (j23 * phi)  # C / phi, C = J^(2/3) C-bar
-            value -= 2.0 * dD * s0[I] * dphi
-            Ct[I, K] = value
-    # Mandel -> full components in the eigenbasis: T[a, c, b, d] = C_acbd.
-    for I in range(6):
-        a, c = _IA[I], _IB[I]
+            Ct[I, K] = scale * M[I, K]
+    for I in range(3):
         for K in range(6):
-            b, d = _IA[K], _IB[K]
-            value = Ct[I, K] / (_W[I] * _W[K])
-            T[a, c, b, d] = value
-            T[c, a, b, d] = value
-            T[a, c, d, b] = value
-            T[c, a, d, b] = value
-    # G = F Q; dP_iJ/dF_kL = delta_ik S_JL + G_ia Q_Jc G_kb Q_Ld T_acbd, that is
-    # R T R^T with T as a 9 x 9 matrix (ac, bd) and R = G (x) Q, R_(iJ),(ac) = G_ia Q_Jc.
+            Ct[I, K] += ci[I] * rvec[K]
+            Ct[K, I] += cvec[K] * ci[I]
+    for I in range(6):
+        odot = ci[_IA[I]] * ci[_IB[I]]
+        Ct[I, I] += diag * odot
+    for K in range(3):
+        if isochoric_phi:
+            dphi = j23 * (cv[K] - phi * phi / 3.0 * ci[K]) / phi
+        else:
+            dphi = cv[K] / (j23 * phi)  # C / phi, C = J^(2/3) C-bar
+        for I in range(6):
+            Ct[I, K] -= 2.0 * dD * s0[I] * dphi
+    # G = F Q; dP_iJ/dF_kL = delta_ik S_JL + G_ia Q_Jc G_kb Q_Ld T_acbd, with T_acbd =
+    # Ct[(ac), (bd)] / (w_ac w_bd) symmetric in (a, c) and in (b, d): two contractions of
+    # symmetric 3 x 3 slices, U[(ac), (kL)] = (G T_ac Q^T)_kL, then (G U_kL Q^T)_iJ.
     for i in range(3):
         for a in range(3):
-            acc = 0.0
-            for k in range(3):
-                acc += F[i, k] * Q[k, a]
-            G[i, a] = acc
-    R = T1.reshape(9, 9)
-    for i in range(3):
-        for Jx in range(3):
-            for a in range(3):
-                for c in range(3):
-                    R[3 * i + Jx, 3 * a + c] = G[i, a] * Q[Jx, c]
-    M9 = T.reshape(9, 9)
-    RM = T2.reshape(9, 9)
-    for row in range(9):
-        for col in range(9):
-            acc = 0.0
-            for k in range(9):
-                acc += R[row, k] * M9[k, col]
-            RM[row, col] = acc
-    for row in range(9):
-        i, Jx = row // 3, row % 3
-        for col in range(9):
-            k, L = col // 3, col % 3
-            acc = S_ref[Jx, L] if i == k else 0.0
-            for m in range(9):
-                acc += RM[row, m] * R[col, m]
-            dPdF[i, Jx, k, L] = acc
+            G[i, a] = F[i, 0] * Q[0, a] + F[i, 1] * Q[1, a] + F[i, 2] * Q[2, a]
+    for I in range(6):
+        _sandwich(G, Q, Ct[I, 0], Ct[I, 1], Ct[I, 2], Ct[I, 3], Ct[I, 4], Ct[I, 5], U, I)
+    for kL in range(9):
+        k, L = kL // 3, kL % 3
+        _sandwich(G, Q, U[0, kL], U[1, kL], U[2, kL], U[3, kL], U[4, kL], U[5, kL], V, kL)
+        for i in range(3):
+            for Jx in range(3):
+                value = V[kL, 3 * i + Jx]
+                if i == k:
+                    value += S_ref[Jx, L]
+                dPdF[i, Jx, k, L] = value
+
+
+@njit(**_JIT)
+def _sandwich(G, Q, m0, m1, m2, m3, m4, m5, out, row):
+    """out[row, 3k + L] = (G T Q^T)_kL for the symmetric T with Mandel components m0..m5."""
+    r = 1.0 / _SQRT2
+    t00, t11, t22, t12, t02, t01 = m0, m1, m2, m3 * r, m4 * r, m5 * r
+    for k in range(3):
+        g0, g1, g2 = G[k, 0], G[k, 1], G[k, 2]
+        h0 = g0 * t00 + g1 * t01 + g2 * t02
+        h1 = g0 * t01 + g1 * t11 + g2 * t12
+        h2 = g0 * t02 + g1 * t12 + g2 * t22
+        for L in range(3):
+            out[row, 3 * k + L] = h0 * Q[L, 0] + h1 * Q[L, 1] + h2 * Q[L, 2]
 
 
 @njit(**_JIT)
 def tangent_work():
     return (
-        np.empty(6),
-        np.empty(6),
-        np.empty(6),
-        np.empty(6),
-        np.empty(6),
-        np.empty(6),
-        np.empty((6, 6)),
-        np.empty((3, 3)),
-        np.empty((3, 3, 3, 3)),
-        np.empty((3, 3, 3, 3)),
+        np.empty(6),  # ci
+        np.empty(6),  # siso
+        np.empty(6),  # s0
+        np.empty(6),  # rowc
+        np.empty(6),  # colc
+        np.empty(6),  # rvec
+        np.empty(6),  # cvec
+        np.empty((6, 6)),  # Ct
+        np.empty((3, 3)),  # G
+        np.empty((6, 9)),  # U
+        np.empty((9, 9)),  # V
     )

@@ -180,13 +180,13 @@ def test_divided_differences_equal_their_definitions(c, spread, alpha):
     (spread >= 1e-2) and the derivative limits where the arguments coincide."""
     base = np.sort(c)
     cv = base[0] * (1.0 + spread * (base / base[0] - 1.0))
-    mu, beta = np.array([1.3]), np.array([alpha / 2.0 - 1.0])
-    f, f1, f2, work = np.empty(3), np.empty((3, 3)), np.empty((3, 3, 3)), np.empty(11)
-    matrix_function(cv, np.log(cv), mu, beta, True, f, f1, f2, work)
+    mu, beta = np.array([[1.3]]), np.array([[alpha / 2.0 - 1.0]])
+    f, f1, f2 = np.empty(3), np.empty((3, 3)), np.empty((3, 3, 3))
+    matrix_function(cv, np.log(cv), mu, beta, 0, True, f, f1, f2, np.empty(8), np.empty(3))
 
     def fn(x, k=0):
-        coef = np.prod([beta[0] - i for i in range(k)])
-        return mu[0] * coef * x ** (beta[0] - k)
+        coef = np.prod([beta[0, 0] - i for i in range(k)])
+        return mu[0, 0] * coef * x ** (beta[0, 0] - k)
 
     np.testing.assert_allclose(f, fn(cv), rtol=1e-14)
     for a in range(3):
