@@ -52,7 +52,7 @@ def n_state(n_branches: int) -> int:
     return N_HEADER + PER_BRANCH * n_branches
 
 
-@njit(**_JIT)
+@njit(inline="always", **_JIT)
 def _load_sym(v, off, X):
     X[0, 0] = v[off]
     X[1, 1] = v[off + 1]
@@ -62,7 +62,7 @@ def _load_sym(v, off, X):
     X[0, 1] = X[1, 0] = v[off + 5]
 
 
-@njit(**_JIT)
+@njit(inline="always", **_JIT)
 def _store_sym(X, v, off):
     v[off] = X[0, 0]
     v[off + 1] = X[1, 1]
@@ -72,7 +72,7 @@ def _store_sym(X, v, off):
     v[off + 5] = X[0, 1]
 
 
-@njit(**_JIT)
+@njit(inline="always", **_JIT)
 def _rotate(Q, X, out, to_eigen):
     """out = Q^T X Q (to_eigen) or Q X Q^T, for symmetric X."""
     t00 = t01 = t02 = t10 = t11 = t12 = t20 = t21 = t22 = 0.0
@@ -110,7 +110,7 @@ def _rotate(Q, X, out, to_eigen):
             out[a, 2] = qa0 * t02 + qa1 * t12 + qa2 * t22
 
 
-@njit(**_JIT)
+@njit(inline="always", **_JIT)
 def _mandel(X, v):
     for I in range(6):
         v[I] = _W[I] * X[_IA[I], _IB[I]]

@@ -239,6 +239,7 @@ class EndochronicDamage:
         *,
         tangent: bool = True,
         reversal: ArrayLike | None = None,
+        out: tuple[np.ndarray, np.ndarray | None, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
         r"""Stress, tangent and state after one step to the deformation gradient ``F``.
 
@@ -259,6 +260,13 @@ class EndochronicDamage:
             finite-element Newton solve and the stress jumps with the scale function
             (Eq. 5.27). A solver freezes the decisions within an increment and checks them
             afterwards with :meth:`reversals`.
+        out : tuple of ndarray, optional
+            ``(P, dPdF, new_state)`` arrays to write the results into (C-contiguous
+            float64 of the returned shapes; ``dPdF`` may be None when ``tangent`` is
+            False), as a finite-element code reuses them from one iteration to the next.
+            Fresh arrays cost the operating system a page fault per 4 KiB on first write,
+            which for the tangent (648 bytes a point) is a large part of an update. They
+            must not share memory with ``F`` or ``state``.
 
         Returns
         -------
@@ -285,9 +293,7 @@ class EndochronicDamage:
                 raise MaterialError(
                     f"reversal: expected {n} values in -1, 0, 1, got shape {forced.shape}"
                 )
-        P = np.empty((n, 3, 3))
-        dPdF = np.empty((n, 3, 3, 3, 3) if tangent else (n, 0, 0, 0, 0))
-        new_state = np.empty_like(state)
+        P, dPdF, new_state = self._outputs(n, tangent, out, (F, state))
         kernel = (
             _kernel.update_points if n >= _kernel.PARALLEL_POINTS else _kernel.update_points_serial
         )
@@ -301,6 +307,31 @@ class EndochronicDamage:
                 f"try a smaller increment"
             )
         return P, (dPdF if tangent else None), new_state
+
+    def _outputs(self, n: int, tangent: bool, out, inputs) -> tuple[np.ndarray, ...]:
+        shapes = ((n, 3, 3), (n, 3, 3, 3, 3) if tangent else (n, 0, 0, 0, 0), (n, self.n_state))
+        if out is None:
+            return tuple(np.empty(shape) for shape in shapes)
+        if not isinstance(out, tuple) or len(out) != 3:
+            raise MaterialError("out: expected a tuple (P, dPdF, new_state)")
+        arrays = list(out)
+        if arrays[1] is None and not tangent:
+            arrays[1] = np.empty(shapes[1])
+        for name, array, shape in zip(("P", "dPdF", "new_state"), arrays, shapes):
+            if not (
+                isinstance(array, np.ndarray)
+                and array.shape == shape
+                and array.dtype == np.float64
+                and array.flags.c_contiguous
+                and array.flags.writeable
+            ):
+                raise MaterialError(
+                    f"out: {name} must be a writeable C-contiguous float64 array of shape "
+                    f"{shape}"
+                )
+            if any(np.shares_memory(array, x) for x in inputs):
+                raise MaterialError(f"out: {name} shares memory with F or state")
+        return tuple(arrays)
 
     @staticmethod
     def reversals(state: ArrayLike, new_state: ArrayLike) -> np.ndarray:

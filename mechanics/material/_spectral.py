@@ -38,14 +38,101 @@ _JIT = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"cont
 _F1_TAYLOR = 1e-2
 _F2_TAYLOR = 2e-2
 _JACOBI_SWEEPS = 50
+# Smaller eigenvalue gap, relative to the spread, from which eigh3 starts from the closed
+# form (the roots' error grows as eps/gap).
+_CLOSED_FORM_GAP = 1e-3
+# Smallest spread of the eigenvalues, relative to their mean, for the closed form.
+_CLOSED_FORM_SPREAD = 1e-5
+
+
+@njit(**_JIT)
+def _quadratic(A, Q, i, j):
+    """(Q^T A Q)_ij."""
+    acc = 0.0
+    for k in range(3):
+        acc += Q[k, i] * (A[k, 0] * Q[0, j] + A[k, 1] * Q[1, j] + A[k, 2] * Q[2, j])
+    return acc
+
+
+@njit(**_JIT)
+def _null_vector(A, lam, Q, col):
+    """Unit vector of the null space of A - lam I (simple eigenvalue) into Q[:, col], from
+    the largest cross product of two of its rows; False if they are all zero."""
+    r00, r01, r02 = A[0, 0] - lam, A[0, 1], A[0, 2]
+    r11, r12, r22 = A[1, 1] - lam, A[1, 2], A[2, 2] - lam
+    best = 0.0
+    x = y = z = 0.0
+    # rows 0 x 1, 0 x 2, 1 x 2 of the symmetric matrix
+    for u0, u1, u2, v0, v1, v2 in (
+        (r00, r01, r02, r01, r11, r12),
+        (r00, r01, r02, r02, r12, r22),
+        (r01, r11, r12, r02, r12, r22),
+    ):
+        c0 = u1 * v2 - u2 * v1
+        c1 = u2 * v0 - u0 * v2
+        c2 = u0 * v1 - u1 * v0
+        norm = c0 * c0 + c1 * c1 + c2 * c2
+        if norm > best:
+            best, x, y, z = norm, c0, c1, c2
+    if not best > 0.0:
+        return False
+    inv = 1.0 / math.sqrt(best)
+    Q[0, col], Q[1, col], Q[2, col] = x * inv, y * inv, z * inv
+    return True
+
+
+@njit(**_JIT)
+def _closed_form(A, Q):
+    """Eigenvectors of a symmetric 3 x 3 matrix with well separated eigenvalues, in
+    ascending order of the eigenvalues, into the columns of Q; False where they are not
+    well separated (Q is then undefined)."""
+    m = (A[0, 0] + A[1, 1] + A[2, 2]) / 3.0
+    b00, b11, b22 = A[0, 0] - m, A[1, 1] - m, A[2, 2] - m
+    a01, a02, a12 = A[0, 1], A[0, 2], A[1, 2]
+    p2 = (b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12)) / 6.0
+    # A deviatoric part near round-off of the mean (C-bar near I) is left to Jacobi.
+    if not p2 > (_CLOSED_FORM_SPREAD * m) ** 2:
+        return False
+    p = math.sqrt(p2)
+    det = (
+        b00 * (b11 * b22 - a12 * a12)
+        - a01 * (a01 * b22 - a12 * a02)
+        + a02 * (a01 * a12 - b11 * a02)
+    )
+    r = min(1.0, max(-1.0, det / (2.0 * p2 * p)))
+    phi = math.acos(r) / 3.0
+    hi = m + 2.0 * p * math.cos(phi)
+    lo = m + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+    mid = 3.0 * m - lo - hi
+    if min(mid - lo, hi - mid) < _CLOSED_FORM_GAP * (hi - lo):
+        return False
+    if not (_null_vector(A, lo, Q, 0) and _null_vector(A, hi, Q, 2)):
+        return False
+    # Orthonormal basis: the third column made orthogonal to the first, the second their
+    # cross product.
+    d = Q[0, 0] * Q[0, 2] + Q[1, 0] * Q[1, 2] + Q[2, 0] * Q[2, 2]
+    x, y, z = Q[0, 2] - d * Q[0, 0], Q[1, 2] - d * Q[1, 0], Q[2, 2] - d * Q[2, 0]
+    norm = x * x + y * y + z * z
+    if not norm > 0.5:
+        return False
+    inv = 1.0 / math.sqrt(norm)
+    Q[0, 2], Q[1, 2], Q[2, 2] = x * inv, y * inv, z * inv
+    Q[0, 1] = Q[1, 2] * Q[2, 0] - Q[2, 2] * Q[1, 0]
+    Q[1, 1] = Q[2, 2] * Q[0, 0] - Q[0, 2] * Q[2, 0]
+    Q[2, 1] = Q[0, 2] * Q[1, 0] - Q[1, 2] * Q[0, 0]
+    return True
 
 
 @njit(**_JIT)
 def eigh3(A, w, Q):
-    r"""Eigen-decomposition of a symmetric 3 × 3 matrix by cyclic Jacobi rotations.
+    r"""Eigen-decomposition of a symmetric 3 × 3 matrix: closed form, polished by Jacobi.
 
-    Jacobi is accurate for (nearly) equal eigenvalues, where closed-form cubic roots lose
-    the orthogonality of the eigenvectors.
+    Where the eigenvalues are well apart (the smaller gap at least ``_CLOSED_FORM_GAP`` of
+    their spread), the trigonometric roots of the characteristic cubic and cross products
+    of the rows of :math:`\mathbf A - \lambda\mathbf I` give a nearly diagonalising
+    orthonormal basis, and cyclic Jacobi rotations from there converge in one sweep. Where
+    they are not, the roots lose accuracy and the cross products their orthogonality, and
+    Jacobi starts from the identity: it is accurate for (nearly) equal eigenvalues.
 
     Parameters
     ----------
@@ -56,11 +143,15 @@ def eigh3(A, w, Q):
     Q : (3, 3) float64 ndarray
         Receives the orthonormal eigenvectors as columns: ``A = Q diag(w) Q^T``.
     """
-    a00, a11, a22 = A[0, 0], A[1, 1], A[2, 2]
-    a01, a02, a12 = A[0, 1], A[0, 2], A[1, 2]
-    for i in range(3):
-        for j in range(3):
-            Q[i, j] = 1.0 if i == j else 0.0
+    if _closed_form(A, Q):
+        a00, a11, a22 = _quadratic(A, Q, 0, 0), _quadratic(A, Q, 1, 1), _quadratic(A, Q, 2, 2)
+        a01, a02, a12 = _quadratic(A, Q, 0, 1), _quadratic(A, Q, 0, 2), _quadratic(A, Q, 1, 2)
+    else:
+        a00, a11, a22 = A[0, 0], A[1, 1], A[2, 2]
+        a01, a02, a12 = A[0, 1], A[0, 2], A[1, 2]
+        for i in range(3):
+            for j in range(3):
+                Q[i, j] = 1.0 if i == j else 0.0
     scale = abs(a00) + abs(a11) + abs(a22) + 1e-300
     for _ in range(_JACOBI_SWEEPS):
         off = abs(a01) + abs(a02) + abs(a12)
@@ -121,9 +212,8 @@ def _derivatives(x, mu, beta, row, n, out):
 
 
 @njit(**_JIT)
-def _first_difference(ca, cb, fa, fb, mu, beta, row, work):
-    if abs(ca - cb) > _F1_TAYLOR * max(ca, cb):
-        return (fa - fb) / (ca - cb)
+def _first_taylor(ca, cb, mu, beta, row, work):
+    """f[ca, cb] for nearly equal arguments (the quotient is inline in matrix_function)."""
     # f[a, b] = sum over odd k of f^(k)(m) d^(k-1) / k!, d = (a - b)/2.
     m = 0.5 * (ca + cb)
     d2 = (0.5 * (ca - cb)) ** 2
@@ -132,12 +222,9 @@ def _first_difference(ca, cb, fa, fb, mu, beta, row, work):
 
 
 @njit(**_JIT)
-def _second_difference(lo, mid, hi, f1_lm, f1_mh, f2_hint, mu, beta, row, work):
-    """f[lo, mid, hi] for lo <= mid <= hi; f2_hint = f''(lo)/2 (all three equal)."""
-    if hi - lo > _F2_TAYLOR * hi:
-        return (f1_mh - f1_lm) / (hi - lo)
-    if hi == lo:
-        return f2_hint
+def _second_taylor(lo, mid, hi, mu, beta, row, work):
+    """f[lo, mid, hi] for lo <= mid <= hi nearly equal (the quotient is inline in
+    matrix_function)."""
     # f[x0, x1, x2] = sum_n f^(n)(m)/n! h_(n-2)(delta), h_k the complete homogeneous
     # symmetric polynomials of the deviations from the mean (power sums, p_1 = h_1 = 0).
     m = (lo + mid + hi) / 3.0
@@ -160,7 +247,7 @@ def _second_difference(lo, mid, hi, f1_lm, f1_mh, f2_hint, mu, beta, row, work):
     )
 
 
-@njit(**_JIT)
+@njit(inline="always", **_JIT)
 def matrix_function(c, logc, mu, beta, row, second, f, f1, f2, taylor, half_f2):
     r"""Values and divided differences of :math:`f(c) = \sum_i \mu_i c^{\beta_i}`.
 
@@ -197,8 +284,13 @@ def matrix_function(c, logc, mu, beta, row, second, f, f1, f2, taylor, half_f2):
         f[a] = value
         f1[a, a] = slope / c[a]
         half_f2[a] = 0.5 * curve / (c[a] * c[a])
+    # The quotients inline; the Taylor series (rare) in a call.
     for a, b in ((0, 1), (0, 2), (1, 2)):
-        value = _first_difference(c[a], c[b], f[a], f[b], mu, beta, row, taylor)
+        ca, cb = c[a], c[b]
+        if abs(ca - cb) > _F1_TAYLOR * max(ca, cb):
+            value = (f[a] - f[b]) / (ca - cb)
+        else:
+            value = _first_taylor(ca, cb, mu, beta, row, taylor)
         f1[a, b] = value
         f1[b, a] = value
     if not second:
@@ -207,9 +299,13 @@ def matrix_function(c, logc, mu, beta, row, second, f, f1, f2, taylor, half_f2):
     for a in range(3):
         for k in range(a, 3):
             for b in range(k, 3):
-                value = _second_difference(
-                    c[a], c[k], c[b], f1[a, k], f1[k, b], half_f2[a], mu, beta, row, taylor
-                )
+                lo, hi = c[a], c[b]
+                if hi - lo > _F2_TAYLOR * hi:
+                    value = (f1[k, b] - f1[a, k]) / (hi - lo)
+                elif hi == lo:
+                    value = half_f2[a]  # f''/2 (all three equal)
+                else:
+                    value = _second_taylor(lo, c[k], hi, mu, beta, row, taylor)
                 f2[a, k, b] = value
                 f2[a, b, k] = value
                 f2[k, a, b] = value

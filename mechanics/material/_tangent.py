@@ -119,7 +119,7 @@ def consistent_tangent(
                 dPdF[i, Jx, k, L] = value
 
 
-@njit(**_JIT)
+@njit(inline="always", **_JIT)
 def _sandwich(G, Q, m0, m1, m2, m3, m4, m5, out, row):
     """out[row, 3k + L] = (G T Q^T)_kL for the symmetric T with Mandel components m0..m5."""
     r = 1.0 / _SQRT2
