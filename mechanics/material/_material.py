@@ -317,7 +317,7 @@ class EndochronicDamage:
         arrays = list(out)
         if arrays[1] is None and not tangent:
             arrays[1] = np.empty(shapes[1])
-        for name, array, shape in zip(("P", "dPdF", "new_state"), arrays, shapes):
+        for name, array, shape in zip(("P", "dPdF", "new_state"), arrays, shapes, strict=True):
             if not (
                 isinstance(array, np.ndarray)
                 and array.shape == shape
@@ -326,8 +326,7 @@ class EndochronicDamage:
                 and array.flags.writeable
             ):
                 raise MaterialError(
-                    f"out: {name} must be a writeable C-contiguous float64 array of shape "
-                    f"{shape}"
+                    f"out: {name} must be a writeable C-contiguous float64 array of shape {shape}"
                 )
             if any(np.shares_memory(array, x) for x in inputs):
                 raise MaterialError(f"out: {name} shares memory with F or state")
