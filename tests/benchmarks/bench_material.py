@@ -2,7 +2,8 @@
 
 Material points of preset 85-15 (M = 1, N = 3, P = 1), thesis-consistent form, at states
 along a random loading path with a reversal (damage active at part of the points): times
-one call of ``EndochronicDamage.update`` with the tangent on ``--points`` points, numba on
+one call of ``EndochronicDamage.update`` with the tangent on ``--points`` points (into
+reused output arrays, ``out=``, as a finite-element code calls it; fresh arrays too), numba on
 one thread (best of several repeats), against the plain NumPy implementation of the same
 update (``mechanics.material._numpy.update_numpy``) in the same run, and prints the rate in
 point-updates per second, the ratio, and the agreement of the two. Target: >= 1e6
@@ -100,9 +101,21 @@ def main(argv: list[str] | None = None) -> int:
     F, state = states_along_a_path(material, args.points)
     material.update(F[:10], state[:10])  # compile (or load from the cache)
 
-    numba_s = best_time(lambda: material.update(F, state), args.repeats)
-    numba_cpu = best_time(lambda: material.update(F, state), args.repeats, time.process_time)
-    stress_s = best_time(lambda: material.update(F, state, tangent=False), args.repeats)
+    # As a finite-element code calls it: into arrays reused from one call to the next.
+    out = (
+        np.empty((args.points, 3, 3)),
+        np.empty((args.points, 3, 3, 3, 3)),
+        np.empty_like(state),
+    )
+    numba_s = best_time(lambda: material.update(F, state, out=out), args.repeats)
+    numba_cpu = best_time(
+        lambda: material.update(F, state, out=out), args.repeats, time.process_time
+    )
+    fresh_s = best_time(lambda: material.update(F, state), args.repeats)
+    stress_s = best_time(
+        lambda: material.update(F, state, tangent=False, out=(out[0], None, out[2])),
+        args.repeats,
+    )
     n_numpy = min(args.points, 20_000)
     start = time.perf_counter()
     P_np, A_np, s_np = update_numpy(material, F[:n_numpy], state[:n_numpy])
@@ -122,9 +135,14 @@ def main(argv: list[str] | None = None) -> int:
     print("3D endochronic-damage update, preset 85-15 (M = 1, N = 3, P = 1), one thread")
     print(f"  points                        {args.points}  ({damaged} of {n_numpy} damaged)")
     print(f"  numba, stress + tangent       {numba_s * 1e3:9.1f} ms  {rate / 1e6:6.2f} M/s")
+    print("    (into reused output arrays, update(..., out=...), as an FE code calls it)")
     print(
         f"  ... in CPU time               {numba_cpu * 1e3:9.1f} ms  "
         f"{args.points / numba_cpu / 1e6:6.2f} M/s"
+    )
+    print(
+        f"  ... into fresh arrays         {fresh_s * 1e3:9.1f} ms  "
+        f"{args.points / fresh_s / 1e6:6.2f} M/s  (page faults on first write included)"
     )
     print(
         f"  numba, stress only            {stress_s * 1e3:9.1f} ms  "

@@ -297,6 +297,34 @@ def test_update_is_pure():
         np.testing.assert_array_equal(a, b)
 
 
+def test_update_into_reused_arrays_equals_fresh_ones():
+    """``out=`` gives the same results as the allocating call, in the arrays passed, and
+    refuses arrays of the wrong kind or ones that alias the input."""
+    material = EndochronicDamage(presets.load("85-15"))
+    rng = np.random.default_rng(1)
+    F = np.eye(3) + 0.05 * rng.standard_normal((5, 3, 3))
+    state = material.initial_state(5)
+    fresh = material.update(F, state)
+    out = (
+        np.full((5, 3, 3), np.nan),
+        np.full((5, 3, 3, 3, 3), np.nan),
+        np.full_like(state, np.nan),
+    )
+    reused = material.update(F, state, out=out)
+    for a, b, c in zip(fresh, reused, out, strict=True):
+        np.testing.assert_array_equal(a, b)
+        assert b is c
+    P, dPdF, new_state = material.update(F, state, tangent=False, out=(out[0], None, out[2]))
+    assert dPdF is None
+    np.testing.assert_array_equal(P, fresh[0])
+    with pytest.raises(MaterialError, match="out: dPdF must be"):
+        material.update(F, state, out=(out[0], np.empty((5, 9, 9)), out[2]))
+    with pytest.raises(MaterialError, match="out: new_state shares memory"):
+        material.update(F, state, out=(out[0], out[1], state))
+    with pytest.raises(MaterialError, match="out: expected a tuple"):
+        material.update(F, state, out=out[0])
+
+
 def test_bad_input_is_refused_with_a_clear_message():
     material = EndochronicDamage(presets.load("85-15"))
     state = material.initial_state(2)
