@@ -15,13 +15,13 @@ import math
 import numpy as np
 from numba import njit
 
-_SQRT2 = math.sqrt(2.0)
+SQRT2 = math.sqrt(2.0)
 # Mandel order of the symmetric index pairs, and the weights 1 or sqrt(2). Tuples, not
 # arrays: numba indexes a global tuple in registers, a global array through a reference
 # count per access.
-_IA = (0, 1, 2, 1, 0, 0)
-_IB = (0, 1, 2, 2, 2, 1)
-_W = (1.0, 1.0, 1.0, _SQRT2, _SQRT2, _SQRT2)
+MANDEL_I = (0, 1, 2, 1, 0, 0)
+MANDEL_J = (0, 1, 2, 2, 2, 1)
+MANDEL_WEIGHTS = (1.0, 1.0, 1.0, SQRT2, SQRT2, SQRT2)
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract"}}
 
 
@@ -49,17 +49,17 @@ def consistent_tangent(
     ci, siso, s0, rowc, colc, rvec, cvec, Ct, G, U, V = w2
     # Elementwise part 2 g of the fictitious tangent.
     for I in range(6):
-        M[I, I] += 2.0 * g[_IA[I], _IB[I]]
+        M[I, I] += 2.0 * g[MANDEL_I[I], MANDEL_J[I]]
     # In the eigenbasis C-bar and its inverse are diagonal: their Mandel vectors have only
     # the first three components, cv and ci.
     for a in range(3):
         ci[a] = 1.0 / cv[a]
     for I in range(6):
-        a, b = _IA[I], _IB[I]
+        a, b = MANDEL_I[I], MANDEL_J[I]
         value = j23 * A[a, b]
         if I < 3:
             value -= j23 * inv3 * trA * ci[a]
-        siso[I] = _W[I] * value
+        siso[I] = MANDEL_WEIGHTS[I] * value
         s0[I] = siso[I] + (J * pvol * j23 * ci[a] if I < 3 else 0.0)
     # P : M : P^T = M - 1/3 ci (cc^T M) - 1/3 (M cc) ci^T + 1/9 (cc^T M cc) ci ci^T
     for K in range(6):
@@ -91,7 +91,7 @@ def consistent_tangent(
             Ct[I, K] += ci[I] * rvec[K]
             Ct[K, I] += cvec[K] * ci[I]
     for I in range(6):
-        odot = ci[_IA[I]] * ci[_IB[I]]
+        odot = ci[MANDEL_I[I]] * ci[MANDEL_J[I]]
         Ct[I, I] += diag * odot
     for K in range(3):
         if isochoric_phi:
@@ -122,7 +122,7 @@ def consistent_tangent(
 @njit(inline="always", **_JIT)
 def _sandwich(G, Q, m0, m1, m2, m3, m4, m5, out, row):
     """out[row, 3k + L] = (G T Q^T)_kL for the symmetric T with Mandel components m0..m5."""
-    r = 1.0 / _SQRT2
+    r = 1.0 / SQRT2
     t00, t11, t22, t12, t02, t01 = m0, m1, m2, m3 * r, m4 * r, m5 * r
     for k in range(3):
         g0, g1, g2 = G[k, 0], G[k, 1], G[k, 2]

@@ -18,12 +18,13 @@ from functools import cache
 from importlib import resources
 from typing import Any
 
+from mechanics._errors import MechanicsError
 from mechanics._parameters import EndochronicParameters
 
 __all__ = ["UnknownPresetError", "load", "metadata", "names", "strain_offset"]
 
 
-class UnknownPresetError(KeyError, ValueError):
+class UnknownPresetError(KeyError, MechanicsError):
     """No preset of that name; the message lists the available names."""
 
     def __str__(self) -> str:
@@ -64,7 +65,8 @@ def load(name: str) -> EndochronicParameters:
     Raises
     ------
     UnknownPresetError
-        (a ``KeyError`` and a ``ValueError``) for an unknown name, listing the available ones.
+        (a ``KeyError`` and a :class:`~mechanics.MechanicsError`) for an unknown name,
+        listing the available ones.
     """
     return EndochronicParameters.from_dict(_document(name)["parameters"])
 
