@@ -180,13 +180,13 @@ def test_divided_differences_equal_their_definitions(c, spread, alpha):
     (spread >= 1e-2) and the derivative limits where the arguments coincide."""
     base = np.sort(c)
     cv = base[0] * (1.0 + spread * (base / base[0] - 1.0))
-    mu, beta = np.array([1.3]), np.array([alpha / 2.0 - 1.0])
-    f, f1, f2, work = np.empty(3), np.empty((3, 3)), np.empty((3, 3, 3)), np.empty(11)
-    matrix_function(cv, np.log(cv), mu, beta, True, f, f1, f2, work)
+    mu, beta = np.array([[1.3]]), np.array([[alpha / 2.0 - 1.0]])
+    f, f1, f2 = np.empty(3), np.empty((3, 3)), np.empty((3, 3, 3))
+    matrix_function(cv, np.log(cv), mu, beta, 0, True, f, f1, f2, np.empty(8), np.empty(3))
 
     def fn(x, k=0):
-        coef = np.prod([beta[0] - i for i in range(k)])
-        return mu[0] * coef * x ** (beta[0] - k)
+        coef = np.prod([beta[0, 0] - i for i in range(k)])
+        return mu[0, 0] * coef * x ** (beta[0, 0] - k)
 
     np.testing.assert_allclose(f, fn(cv), rtol=1e-14)
     for a in range(3):
@@ -295,6 +295,34 @@ def test_update_is_pure():
     np.testing.assert_array_equal(state, state0)
     for a, b in zip(first, second, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_update_into_reused_arrays_equals_fresh_ones():
+    """``out=`` gives the same results as the allocating call, in the arrays passed, and
+    refuses arrays of the wrong kind or ones that alias the input."""
+    material = EndochronicDamage(presets.load("85-15"))
+    rng = np.random.default_rng(1)
+    F = np.eye(3) + 0.05 * rng.standard_normal((5, 3, 3))
+    state = material.initial_state(5)
+    fresh = material.update(F, state)
+    out = (
+        np.full((5, 3, 3), np.nan),
+        np.full((5, 3, 3, 3, 3), np.nan),
+        np.full_like(state, np.nan),
+    )
+    reused = material.update(F, state, out=out)
+    for a, b, c in zip(fresh, reused, out, strict=True):
+        np.testing.assert_array_equal(a, b)
+        assert b is c
+    P, dPdF, new_state = material.update(F, state, tangent=False, out=(out[0], None, out[2]))
+    assert dPdF is None
+    np.testing.assert_array_equal(P, fresh[0])
+    with pytest.raises(MaterialError, match="out: dPdF must be"):
+        material.update(F, state, out=(out[0], np.empty((5, 9, 9)), out[2]))
+    with pytest.raises(MaterialError, match="out: new_state shares memory"):
+        material.update(F, state, out=(out[0], out[1], state))
+    with pytest.raises(MaterialError, match="out: expected a tuple"):
+        material.update(F, state, out=out[0])
 
 
 def test_bad_input_is_refused_with_a_clear_message():
