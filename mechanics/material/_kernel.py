@@ -45,6 +45,9 @@ _TRANSIENT_NEGLIGIBLE = 1e-17
 _FD_STEP = 1e-6
 _CHUNK = 64
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract"}}
+# Functions that allocate nothing compile without numba's reference counting (a private
+# but long-standing numba option): every array they touch then costs no NRT call.
+_NO_NRT = {**_JIT, "_nrt": False}
 
 
 def n_state(n_branches: int) -> int:
@@ -52,7 +55,7 @@ def n_state(n_branches: int) -> int:
     return N_HEADER + PER_BRANCH * n_branches
 
 
-@njit(inline="always", **_JIT)
+@njit(inline="always", **_NO_NRT)
 def _load_sym(v, off, X):
     X[0, 0] = v[off]
     X[1, 1] = v[off + 1]
@@ -62,7 +65,7 @@ def _load_sym(v, off, X):
     X[0, 1] = X[1, 0] = v[off + 5]
 
 
-@njit(inline="always", **_JIT)
+@njit(inline="always", **_NO_NRT)
 def _store_sym(X, v, off):
     v[off] = X[0, 0]
     v[off + 1] = X[1, 1]
@@ -72,7 +75,7 @@ def _store_sym(X, v, off):
     v[off + 5] = X[0, 1]
 
 
-@njit(inline="always", **_JIT)
+@njit(inline="always", **_NO_NRT)
 def _rotate(Q, X, out, to_eigen):
     """out = Q^T X Q (to_eigen) or Q X Q^T, for symmetric X."""
     t00 = t01 = t02 = t10 = t11 = t12 = t20 = t21 = t22 = 0.0
@@ -110,13 +113,13 @@ def _rotate(Q, X, out, to_eigen):
             out[a, 2] = qa0 * t02 + qa1 * t12 + qa2 * t22
 
 
-@njit(inline="always", **_JIT)
+@njit(inline="always", **_NO_NRT)
 def _mandel(X, v):
     for I in range(6):
         v[I] = MANDEL_WEIGHTS[I] * X[MANDEL_I[I], MANDEL_J[I]]
 
 
-@njit(**_JIT)
+@njit(**_NO_NRT)
 def _update_point(
     F,
     s_in,
@@ -372,7 +375,7 @@ def _update_point(
     return 0
 
 
-@njit(**_JIT)
+@njit(**_NO_NRT)
 def _branch_literal(cv, fv, f1, trj, j23, Ye, inv_mu_j, B, X):
     r"""Add the literal inelastic stress of one branch (Eq. 5.28) to B (eigenbasis).
 
@@ -452,6 +455,56 @@ def _work():
     )
 
 
+@njit(**_NO_NRT)
+def _update_range(
+    q0, q1, F, state, P, dPdF, new_state, tangent, literal, mu_e, beta_e, bmu, bbeta, inv_mu,
+    inv_2gamma, c_, s_, beta_c, beta_s, m, p, damage, kappa, isochoric_phi, reversal, w, w2,
+    Fp, Pp, sp,
+):  # fmt: skip
+    """Points q0 <= q < q1 of :func:`_update_points` with the scratch arrays of one chunk;
+    returns the number with det F <= 0. Compiled without reference counting (it allocates
+    nothing): the views F[q], state[q], ... then cost nothing."""
+    bad = 0
+    for q in range(q0, q1):
+        numeric = tangent and literal
+        forced = reversal[q] if reversal.shape[0] else -1
+        bad += _update_point(
+            F[q], state[q], new_state[q], P[q], dPdF[q], tangent and not literal, literal,
+            mu_e, beta_e, bmu, bbeta, inv_mu, inv_2gamma,
+            c_, s_, beta_c, beta_s, m, p, damage, kappa, isochoric_phi, forced, w, w2,
+        )  # fmt: skip
+        if numeric:
+            # Central differences of the stress update: the literal form's consistent
+            # tangent would need third derivatives of the DEV-ed branch stress.
+            scale = 0.0
+            for i in range(3):
+                for k in range(3):
+                    scale = max(scale, abs(F[q, i, k]))
+            step = _FD_STEP * scale
+            for k in range(3):
+                for L in range(3):
+                    for sgn in (1.0, -1.0):
+                        for i in range(3):
+                            for Jx in range(3):
+                                Fp[i, Jx] = F[q, i, Jx]
+                        Fp[k, L] += sgn * step
+                        _update_point(
+                            Fp, state[q], sp, Pp, dPdF[q], False, True,
+                            mu_e, beta_e, bmu, bbeta, inv_mu, inv_2gamma,
+                            c_, s_, beta_c, beta_s, m, p, damage, kappa, isochoric_phi,
+                            forced, w, w2,
+                        )  # fmt: skip
+                        for i in range(3):
+                            for Jx in range(3):
+                                if sgn > 0.0:
+                                    dPdF[q, i, Jx, k, L] = Pp[i, Jx]
+                                else:
+                                    dPdF[q, i, Jx, k, L] = (dPdF[q, i, Jx, k, L] - Pp[i, Jx]) / (
+                                        2.0 * step
+                                    )
+    return bad
+
+
 def _update_points(
     F,
     state,
@@ -518,46 +571,12 @@ def _update_points(
     n_chunks = (n + _CHUNK - 1) // _CHUNK
     bad = np.zeros(n_chunks, dtype=np.int64)
     for chunk in prange(n_chunks):
-        w = _work()
-        w2 = tangent_work()
-        Fp = np.empty((3, 3))
-        Pp = np.empty((3, 3))
-        sp = np.empty(state.shape[1])
-        for q in range(chunk * _CHUNK, min(n, (chunk + 1) * _CHUNK)):
-            numeric = tangent and literal
-            forced = reversal[q] if reversal.shape[0] else -1
-            bad[chunk] += _update_point(
-                F[q], state[q], new_state[q], P[q], dPdF[q], tangent and not literal, literal,
-                mu_e, beta_e, bmu, bbeta, inv_mu, inv_2gamma,
-                c_, s_, beta_c, beta_s, m, p, damage, kappa, isochoric_phi, forced, w, w2,
-            )  # fmt: skip
-            if numeric:
-                # Central differences of the stress update: the literal form's consistent
-                # tangent would need third derivatives of the DEV-ed branch stress.
-                scale = 0.0
-                for i in range(3):
-                    for k in range(3):
-                        scale = max(scale, abs(F[q, i, k]))
-                step = _FD_STEP * scale
-                for k in range(3):
-                    for L in range(3):
-                        for sgn in (1.0, -1.0):
-                            Fp[:, :] = F[q]
-                            Fp[k, L] += sgn * step
-                            _update_point(
-                                Fp, state[q], sp, Pp, dPdF[q], False, True,
-                                mu_e, beta_e, bmu, bbeta, inv_mu, inv_2gamma,
-                                c_, s_, beta_c, beta_s, m, p, damage, kappa, isochoric_phi,
-                                forced, w, w2,
-                            )  # fmt: skip
-                            for i in range(3):
-                                for Jx in range(3):
-                                    if sgn > 0.0:
-                                        dPdF[q, i, Jx, k, L] = Pp[i, Jx]
-                                    else:
-                                        dPdF[q, i, Jx, k, L] = (
-                                            dPdF[q, i, Jx, k, L] - Pp[i, Jx]
-                                        ) / (2.0 * step)
+        bad[chunk] = _update_range(
+            chunk * _CHUNK, min(n, (chunk + 1) * _CHUNK), F, state, P, dPdF, new_state,
+            tangent, literal, mu_e, beta_e, bmu, bbeta, inv_mu, inv_2gamma,
+            c_, s_, beta_c, beta_s, m, p, damage, kappa, isochoric_phi, reversal,
+            _work(), tangent_work(), np.empty((3, 3)), np.empty((3, 3)), np.empty(state.shape[1]),
+        )  # fmt: skip
     return bad.sum()
 
 

@@ -32,6 +32,9 @@ import numpy as np
 from numba import njit
 
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract"}}
+# Functions that allocate nothing compile without numba's reference counting (a private
+# but long-standing numba option): every array they touch then costs no NRT call.
+_NO_NRT = {**_JIT, "_nrt": False}
 
 # Relative spread below which the quotients lose more digits than the Taylor series'
 # truncation error (about spread^8 for f1, spread^7 for f2).
@@ -45,7 +48,7 @@ _CLOSED_FORM_GAP = 1e-3
 _CLOSED_FORM_SPREAD = 1e-5
 
 
-@njit(**_JIT)
+@njit(**_NO_NRT)
 def _quadratic(A, Q, i, j):
     """(Q^T A Q)_ij."""
     acc = 0.0
@@ -54,7 +57,7 @@ def _quadratic(A, Q, i, j):
     return acc
 
 
-@njit(**_JIT)
+@njit(**_NO_NRT)
 def _null_vector(A, lam, Q, col):
     """Unit vector of the null space of A - lam I (simple eigenvalue) into Q[:, col], from
     the largest cross product of two of its rows; False if they are all zero."""
@@ -81,7 +84,7 @@ def _null_vector(A, lam, Q, col):
     return True
 
 
-@njit(**_JIT)
+@njit(**_NO_NRT)
 def _closed_form(A, Q):
     """Eigenvectors of a symmetric 3 x 3 matrix with well separated eigenvalues, in
     ascending order of the eigenvalues, into the columns of Q; False where they are not
@@ -123,7 +126,7 @@ def _closed_form(A, Q):
     return True
 
 
-@njit(**_JIT)
+@njit(**_NO_NRT)
 def eigh3(A, w, Q):
     r"""Eigen-decomposition of a symmetric 3 × 3 matrix: closed form, polished by Jacobi.
 
@@ -197,7 +200,7 @@ def eigh3(A, w, Q):
                     Q[k, j], Q[k, j + 1] = Q[k, j + 1], Q[k, j]
 
 
-@njit(**_JIT)
+@njit(**_NO_NRT)
 def _derivatives(x, mu, beta, row, n, out):
     """f^(k)(x) for k = 0..n of f(c) = sum_i mu_i c^beta_i (row ``row`` of mu, beta), into
     out[0..n]."""
@@ -211,7 +214,7 @@ def _derivatives(x, mu, beta, row, n, out):
             term *= (beta[row, i] - k) / x
 
 
-@njit(**_JIT)
+@njit(**_NO_NRT)
 def _first_taylor(ca, cb, mu, beta, row, work):
     """f[ca, cb] for nearly equal arguments (the quotient is inline in matrix_function)."""
     # f[a, b] = sum over odd k of f^(k)(m) d^(k-1) / k!, d = (a - b)/2.
@@ -221,7 +224,7 @@ def _first_taylor(ca, cb, mu, beta, row, work):
     return work[1] + d2 * (work[3] / 6.0 + d2 * (work[5] / 120.0 + d2 * work[7] / 5040.0))
 
 
-@njit(**_JIT)
+@njit(**_NO_NRT)
 def _second_taylor(lo, mid, hi, mu, beta, row, work):
     """f[lo, mid, hi] for lo <= mid <= hi nearly equal (the quotient is inline in
     matrix_function)."""
@@ -247,7 +250,7 @@ def _second_taylor(lo, mid, hi, mu, beta, row, work):
     )
 
 
-@njit(inline="always", **_JIT)
+@njit(inline="always", **_NO_NRT)
 def matrix_function(c, logc, mu, beta, row, second, f, f1, f2, taylor, half_f2):
     r"""Values and divided differences of :math:`f(c) = \sum_i \mu_i c^{\beta_i}`.
 

@@ -23,9 +23,12 @@ MANDEL_I = (0, 1, 2, 1, 0, 0)
 MANDEL_J = (0, 1, 2, 2, 2, 1)
 MANDEL_WEIGHTS = (1.0, 1.0, 1.0, SQRT2, SQRT2, SQRT2)
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy", "fastmath": {"contract"}}
+# Functions that allocate nothing compile without numba's reference counting (a private
+# but long-standing numba option): every array they touch then costs no NRT call.
+_NO_NRT = {**_JIT, "_nrt": False}
 
 
-@njit(**_JIT)
+@njit(**_NO_NRT)
 def consistent_tangent(
     F, Q, cv, A, g, M, trA, j23, J, pvol, kappa, omD, dD, phi, isochoric_phi, S_ref, dPdF, w2
 ):
@@ -119,7 +122,7 @@ def consistent_tangent(
                 dPdF[i, Jx, k, L] = value
 
 
-@njit(inline="always", **_JIT)
+@njit(inline="always", **_NO_NRT)
 def _sandwich(G, Q, m0, m1, m2, m3, m4, m5, out, row):
     """out[row, 3k + L] = (G T Q^T)_kL for the symmetric T with Mandel components m0..m5."""
     r = 1.0 / SQRT2
