@@ -1,5 +1,6 @@
-"""Micro-CT processing: preprocessing, mask, thresholds, segmentation, tessellation."""
+"""Micro-CT processing: preprocessing, mask, thresholds, segmentation, tessellation, accuracy."""
 
+from pipeline.ct._accuracy import QuantificationAccuracy, score_phantom, score_segmentation
 from pipeline.ct._compare import compare_scans, radial_profiles, save_profiles_png
 from pipeline.ct._mask import air_threshold, slice_mask
 from pipeline.ct._pictures import PHASE_COLOURS, colour_labels, save_histogram_png, save_slices_png
@@ -21,6 +22,7 @@ from pipeline.ct._tessellation import (
     TessellationAccumulator,
     fit_axis,
     radial_tessellation,
+    ring_r_max,
     slice_centroids,
 )
 from pipeline.ct._thresholds import (
@@ -36,6 +38,7 @@ __all__ = [
     "FractionThresholds",
     "GrayHistogram",
     "PreprocessSettings",
+    "QuantificationAccuracy",
     "ScanSurvey",
     "ScanThresholds",
     "Segmentation",
@@ -51,11 +54,14 @@ __all__ = [
     "phase_targets",
     "radial_profiles",
     "radial_tessellation",
+    "ring_r_max",
     "save_histogram_png",
     "save_profiles_png",
     "save_slices_png",
     "scan_histogram",
     "scan_thresholds",
+    "score_phantom",
+    "score_segmentation",
     "segment_scan",
     "slice_centroids",
     "slice_mask",

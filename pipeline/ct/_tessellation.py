@@ -138,6 +138,20 @@ def _count_elements(labels, element_map, disc_of_slice, n_discs, n_elements, n_l
     return counts
 
 
+def ring_r_max(radius_mm: float, ring_width_mm: float) -> float:
+    """Outer radius of the rings that cover a specimen of ``radius_mm``: whole rings.
+
+    The smallest multiple of ``ring_width_mm`` not below the radius (the rim ring holds
+    the specimen's edge); ``ct-tessellate`` uses it unless ``r_max_mm`` is given.
+    """
+    if not (radius_mm > 0 and ring_width_mm > 0):
+        raise InputError(
+            f"tessellation: expected a positive specimen radius and ring width, got "
+            f"{radius_mm} mm, {ring_width_mm} mm"
+        )
+    return ring_width_mm * max(1, int(np.ceil(radius_mm / ring_width_mm - 1e-9)))
+
+
 def radial_tessellation(
     labels,
     voxel_size_mm: float,

@@ -28,7 +28,7 @@ DEFAULT_GRAY = {"air": 8.0, "pore": 8.0, "binder": 70.0, "sucrose": 150.0, "alum
 
 @dataclass(frozen=True)
 class PhantomSpec:
-    """Geometry, microstructure and imaging settings of a phantom.
+    r"""Geometry, microstructure and imaging settings of a phantom.
 
     Attributes
     ----------
@@ -64,6 +64,32 @@ class PhantomSpec:
         Gray values mapped to 0 and 255.
     seed : int
         Structure seed.
+
+    The options below make a phantom harder, closer to what real scans show; each
+    defaults to "off", and :meth:`to_dict` leaves an option out while it is off, so that
+    the phantoms (and truth files) written without them are unchanged.
+
+    psf_tail_fraction, psf_tail_sigma_vox : float
+        A point-spread function with a long tail: the blur kernel is
+        :math:`(1 - f_t)\,G_{\sigma_b} + f_t\,G_{\sigma_t}`, a share :math:`f_t` of the
+        signal spread over the wide Gaussian :math:`\sigma_t` (voxels), as scatter and
+        the detector's glare spread it. Both kernels conserve the mean gray value.
+    aluminium_partial_volume : bool
+        Render each aluminium sphere by its partial volume in the image instead of as its
+        hard-labelled voxels: a voxel at distance :math:`d` from a sphere of radius
+        :math:`a` (voxels) gets the weight :math:`\min(1, \max(0, a + 1/2 - d))`,
+        normalised so that the sphere's weights over the binder and aluminium voxels it
+        touches sum to its volume :math:`\tfrac{4}{3}\pi a^3` (it replaced binder only),
+        then scaled so that :math:`\sum \phi` equals the labelled aluminium volume
+        (overlapping spheres stamp fewer labels), and the gray value
+        :math:`g_\mathrm{binder} + \phi (g_\mathrm{Al} - g_\mathrm{binder})`. The labels
+        are unchanged (a voxel is aluminium where its centre lies in a sphere). Grains
+        smaller than a voxel (25 µm powder at 20 µm voxels) then show as dim, spread
+        spots, as in a real scan. Needs the spheres of :func:`phantom_structure`.
+    beam_hardening : float
+        Relative loss of attenuation at the axis: after the blur, the gray value above
+        air is scaled by :math:`1 - h (1 - r^2/R^2)_+`, so denser phases cup more (the
+        additive ``cupping`` is the same for every phase).
     """
 
     shape: tuple[int, int, int] = (48, 128, 128)
@@ -91,11 +117,24 @@ class PhantomSpec:
     n_rings: int = 4
     contrast: tuple[float, float] = (0.0, 255.0)
     seed: int = 0
+    psf_tail_fraction: float = 0.0
+    psf_tail_sigma_vox: float = 3.0
+    aluminium_partial_volume: bool = False
+    beam_hardening: float = 0.0
 
     def to_dict(self) -> dict:
         record = asdict(self)
         record["fractions"] = dict(self.fractions)
         record["gray"] = dict(self.gray)
+        # The harder-phantom options are recorded only when on (older truth files stay).
+        off = {
+            "psf_tail_fraction": not self.psf_tail_fraction,
+            "psf_tail_sigma_vox": not self.psf_tail_fraction,
+            "aluminium_partial_volume": not self.aluminium_partial_volume,
+            "beam_hardening": not self.beam_hardening,
+        }
+        for name in [name for name, is_off in off.items() if is_off]:
+            del record[name]
         return record
 
 
@@ -122,12 +161,20 @@ def _grid(spec: PhantomSpec):
 
 
 def phantom_labels(spec: PhantomSpec) -> np.ndarray:
-    """Ground-truth label volume of a phantom.
+    """Ground-truth label volume of a phantom (the labels of :func:`phantom_structure`)."""
+    return phantom_structure(spec)[0]
+
+
+def phantom_structure(spec: PhantomSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Ground-truth label volume of a phantom and its aluminium spheres.
 
     Returns
     -------
-    (Z, Y, X) uint8 ndarray
+    labels : (Z, Y, X) uint8 ndarray
         0 outside the cylinder, 1 pore, 2 binder, 3 sucrose, 4 aluminium.
+    aluminium_spheres : (N, 4) float64 ndarray
+        Centre (slice, row, column) and radius of every aluminium sphere stamped, in
+        voxels; the input of ``aluminium_partial_volume`` in :func:`phantom_image`.
 
     Notes
     -----
@@ -182,15 +229,21 @@ def phantom_labels(spec: PhantomSpec) -> np.ndarray:
 
     _stamp_spheres(labels, rng, spec.pore_diameter_um, spec.voxel_size_um, 1, f["pore"] * n_inside)
     d_al = spec.aluminium_diameter_um
-    _stamp_spheres(labels, rng, (d_al, d_al), spec.voxel_size_um, 4, f["aluminium"] * n_inside)
-    return labels
+    spheres = _stamp_spheres(
+        labels, rng, (d_al, d_al), spec.voxel_size_um, 4, f["aluminium"] * n_inside
+    )
+    return labels, spheres
 
 
-def _stamp_spheres(labels, rng, diameter_um, voxel_um, value, target_voxels) -> None:
-    """Stamp spheres of ``value`` into binder voxels until ``target_voxels`` are reached."""
+def _stamp_spheres(labels, rng, diameter_um, voxel_um, value, target_voxels) -> np.ndarray:
+    """Stamp spheres of ``value`` into binder voxels until ``target_voxels`` are reached.
+
+    Returns the (N, 4) centres and radii (voxels) of the spheres tried, stamped or not.
+    """
     target_voxels = int(round(target_voxels))
+    spheres: list[tuple[float, float, float, float]] = []
     if target_voxels < 1:
-        return
+        return np.zeros((0, 4))
     binder = np.flatnonzero(labels.ravel() == 2)
     placed = 0
     shape = np.array(labels.shape)
@@ -216,13 +269,54 @@ def _stamp_spheres(labels, rng, diameter_um, voxel_um, value, target_voxels) -> 
             room = int(target_voxels - placed)
             if room <= 0:
                 break
+            spheres.append((*c, rad))
             lin = lin[:room]
             flat[lin] = value
             placed += lin.size
         binder = np.flatnonzero(flat == 2)
+    return np.array(spheres, dtype=np.float64).reshape(-1, 4)
 
 
-def phantom_image(labels: np.ndarray, spec: PhantomSpec, noise_seed: int = 0) -> np.ndarray:
+def _aluminium_weights(labels: np.ndarray, spheres: np.ndarray) -> np.ndarray:
+    """Partial-volume aluminium fraction of every voxel (``aluminium_partial_volume``)."""
+    phi = np.zeros(labels.shape, dtype=np.float32)
+    if spheres.size == 0:
+        return phi
+    reach = int(np.ceil(spheres[:, 3].max() + 1.0))
+    offsets = np.stack(
+        np.meshgrid(*(np.arange(-reach, reach + 1),) * 3, indexing="ij"), axis=-1
+    ).reshape(-1, 3)
+    shape = np.array(labels.shape)
+    flat = labels.reshape(-1)
+    for chunk in np.array_split(spheres, max(1, len(spheres) // 2048)):
+        centre, radius = chunk[:, :3], chunk[:, 3:]
+        pts = np.rint(centre).astype(np.int64)[:, None, :] + offsets[None]
+        d = np.sqrt(((pts - centre[:, None, :]) ** 2).sum(axis=-1))
+        w = np.clip(radius + 0.5 - d, 0.0, 1.0)
+        inside = np.all((pts >= 0) & (pts < shape), axis=-1)
+        lin = np.ravel_multi_index(np.where(inside[..., None], pts, 0).T, labels.shape).T
+        # Only binder was replaced by aluminium: the sphere's volume goes to those voxels.
+        w *= inside & ((flat[lin] == 2) | (flat[lin] == 4))
+        w *= (4.0 / 3.0 * np.pi * radius**3) / np.maximum(w.sum(axis=1, keepdims=True), 1e-12)
+        keep = w > 0
+        np.add.at(phi.reshape(-1), lin[keep], w[keep].astype(np.float32))
+    # Overlapping spheres stamped fewer labels: scale to the labelled volume, capped at 1.
+    n_labelled = np.count_nonzero(labels == 4)
+    for _ in range(3):
+        total = float(phi.sum(dtype=np.float64))
+        if total <= 0:
+            break
+        phi = np.minimum(phi * np.float32(n_labelled / total), np.float32(1.0))
+    return phi
+
+
+def phantom_image(
+    labels: np.ndarray,
+    spec: PhantomSpec,
+    noise_seed: int = 0,
+    *,
+    aluminium_spheres: np.ndarray | None = None,
+) -> np.ndarray:
     r"""8-bit reconstructed image of a phantom.
 
     Parameters
@@ -232,6 +326,8 @@ def phantom_image(labels: np.ndarray, spec: PhantomSpec, noise_seed: int = 0) ->
     spec : PhantomSpec
     noise_seed : int
         Seed of the scan noise (a re-scan uses a new one).
+    aluminium_spheres : (N, 4) float ndarray, optional
+        From :func:`phantom_structure`; required with ``spec.aluminium_partial_volume``.
 
     Returns
     -------
@@ -244,7 +340,9 @@ def phantom_image(labels: np.ndarray, spec: PhantomSpec, noise_seed: int = 0) ->
               + \sigma_n \xi\Big)
 
     with :math:`r` the distance from the specimen axis, :math:`\rho` from the rotation
-    axis (the image centre) and :math:`\xi` standard normal noise.
+    axis (the image centre) and :math:`\xi` standard normal noise. The options of
+    :class:`PhantomSpec` for harder phantoms (a PSF tail, partial-volume aluminium, beam
+    hardening) modify the phase gray values, the blur and the cupping as documented there.
     """
     rng = np.random.default_rng(noise_seed)
     gray_table = np.array(
@@ -257,13 +355,33 @@ def phantom_image(labels: np.ndarray, spec: PhantomSpec, noise_seed: int = 0) ->
         ],
         dtype=np.float32,
     )
-    image = gray_table[labels]
+    if spec.aluminium_partial_volume:
+        if aluminium_spheres is None:
+            raise ValueError(
+                "aluminium_partial_volume: expected the aluminium_spheres of phantom_structure"
+            )
+        phi = _aluminium_weights(labels, np.asarray(aluminium_spheres, dtype=np.float64))
+        image = gray_table[np.where(labels == 4, np.uint8(2), labels)]
+        image += phi * np.float32(spec.gray["aluminium"] - spec.gray["binder"])
+    else:
+        image = gray_table[labels]
+    sharp = image
     if spec.blur_sigma_vox > 0:
-        image = ndimage.gaussian_filter(image, spec.blur_sigma_vox, mode="nearest")
+        image = ndimage.gaussian_filter(sharp, spec.blur_sigma_vox, mode="nearest")
+    if spec.psf_tail_fraction > 0:
+        tail = ndimage.gaussian_filter(sharp, spec.psf_tail_sigma_vox, mode="nearest")
+        image = (
+            np.float32(1 - spec.psf_tail_fraction) * image
+            + np.float32(spec.psf_tail_fraction) * tail
+        )
     nz, ny, nx = labels.shape
     zz, yy, xx = _grid(spec)
     radius = spec.diameter_mm * 1e3 / spec.voxel_size_um / 2
     r = _axis_distance(spec, zz, yy, xx)
+    if spec.beam_hardening:
+        depth = np.clip(1 - (r / radius) ** 2, 0, None)
+        air = np.float32(spec.gray["air"])
+        image = air + (image - air) * (1 - spec.beam_hardening * depth).astype(np.float32)
     image -= (spec.cupping * np.clip(1 - (r / radius) ** 2, 0, None)).astype(np.float32)
     rho = np.hypot(yy - (ny - 1) / 2, xx - (nx - 1) / 2)
     ring_rng = np.random.default_rng(spec.seed + 7919)
@@ -294,6 +412,7 @@ def write_phantom(
     name: str = "phantom",
     noise_seed: int = 0,
     labels: np.ndarray | None = None,
+    aluminium_spheres: np.ndarray | None = None,
     first_index: int = 0,
 ) -> dict[str, Path]:
     """Write a phantom as NRecon-style 8-bit slices plus its ground truth.
@@ -301,6 +420,9 @@ def write_phantom(
     Writes ``<directory>/<name>_rec<index:08d>.tif`` (one slice per file), an NRecon-style
     ``<name>_rec.log`` with the pixel size, ``<name>_labels.tif`` (multi-page uint8 truth)
     and ``<name>_truth.json`` (spec and true fractions).
+
+    ``labels`` and ``aluminium_spheres`` (of :func:`phantom_structure`) save computing
+    them again.
 
     Returns
     -------
@@ -311,8 +433,9 @@ def write_phantom(
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    labels = phantom_labels(spec) if labels is None else labels
-    image = phantom_image(labels, spec, noise_seed)
+    if labels is None:
+        labels, aluminium_spheres = phantom_structure(spec)
+    image = phantom_image(labels, spec, noise_seed, aluminium_spheres=aluminium_spheres)
     for k, plane in enumerate(image):
         tifffile.imwrite(directory / f"{name}_rec{first_index + k:08d}.tif", plane)
     log = directory / f"{name}_rec.log"

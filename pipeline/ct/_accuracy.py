@@ -1,0 +1,295 @@
+"""Quantification accuracy: segmentation + tessellation scored against phantom ground truth.
+
+The numbers of Ch. 4.6 are element fractions of the radial tessellation; this module
+measures how far those of a segmentation are from the truth of a phantom
+(:mod:`pipeline.synthetic.phantom`), element by element, per ring and voxel by voxel.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from pipeline._errors import InputError
+from pipeline.ct._segment import phase_scores
+from pipeline.ct._tessellation import PHASES, radial_tessellation, ring_r_max
+
+
+@dataclass(frozen=True)
+class QuantificationAccuracy:
+    """Errors of a segmentation's tessellation against ground truth (percentage points).
+
+    Attributes
+    ----------
+    elements : pandas.DataFrame
+        One row per phase × disc × sector × ring: ``ring_center_mm``, ``true_fraction``,
+        ``measured_fraction`` and ``error_pp`` (measured − true, pp); elements empty in
+        either volume are left out.
+    rings : pandas.DataFrame
+        One row per phase × ring: the fractions averaged over sectors and discs (the
+        ``mean_volume_fraction`` of the tessellation, averaged over discs), their
+        ``error_pp`` and ``rim`` (the outermost ring holding true specimen voxels).
+    phases : pandas.DataFrame
+        One row per phase: ``element_mae_pp`` (mean absolute element error),
+        ``max_ring_error_pp`` (largest absolute error of the interior rings),
+        ``rim_error_pp``, ``trend_pp_per_mm`` (least-squares slope of the interior ring
+        errors against the ring mid radius), voxel ``recall``, ``precision``, ``f1``, and
+        ``true_fraction``, ``predicted_fraction`` in the true specimen.
+    specimen : pandas.DataFrame
+        One row: ``true_volume_mm3``, ``mask_volume_mm3`` (labels 1-4 of the
+        segmentation) and ``volume_error_pct`` (mask − true, % of true).
+    """
+
+    elements: pd.DataFrame
+    rings: pd.DataFrame
+    phases: pd.DataFrame
+    specimen: pd.DataFrame
+
+    @property
+    def volume_error_pct(self) -> float:
+        """Specimen volume error, % of the true volume."""
+        return float(self.specimen["volume_error_pct"].iloc[0])
+
+    def write_csv(
+        self, directory: str | Path, record: Mapping[str, Any], *, prefix: str = "accuracy"
+    ) -> dict[str, Path]:
+        """Write the four tables as ``<prefix>_<table>.csv`` atomically, with provenance.
+
+        Returns the paths under the keys ``elements``, ``rings``, ``phases``, ``specimen``.
+        """
+        from pipeline.io import write_csv_atomic
+
+        directory = Path(directory)
+        directory.mkdir(parents=True, exist_ok=True)
+        paths = {}
+        for name in ("elements", "rings", "phases", "specimen"):
+            paths[name] = directory / f"{prefix}_{name}.csv"
+            write_csv_atomic(paths[name], getattr(self, name), record)
+        return paths
+
+
+def _finite_mean(values: np.ndarray, axis: int) -> np.ndarray:
+    """Mean of the finite values along ``axis`` (NaN where there are none), silently."""
+    ok = np.isfinite(values)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(ok, values, 0.0).sum(axis=axis) / ok.sum(axis=axis)
+
+
+def _trend(x: np.ndarray, y: np.ndarray) -> float:
+    """Least-squares slope of y on x (NaN with fewer than two finite points)."""
+    ok = np.isfinite(x) & np.isfinite(y)
+    if ok.sum() < 2:
+        return float("nan")
+    return float(np.polyfit(x[ok], y[ok], 1)[0])
+
+
+def score_segmentation(
+    predicted,
+    truth,
+    voxel_size_mm: float,
+    *,
+    axis,
+    n_discs: int,
+    n_sectors: int,
+    ring_width_mm: float,
+    r_max_mm: float | None = None,
+) -> QuantificationAccuracy:
+    r"""Score a label volume against the ground-truth labels of the same specimen.
+
+    Parameters
+    ----------
+    predicted, truth : (Z, Y, X) uint8 ndarray
+        Labels 0-4 (0 outside, 1 pore, 2 binder, 3 sucrose, 4 aluminium): the
+        segmentation and the truth, on the same grid.
+    voxel_size_mm : float
+        Voxel edge (mm).
+    axis : SpecimenAxis or sequence
+        The specimen axis both are tessellated about (the segmentation's fitted axis, so
+        that the elements are the ones a user gets).
+    n_discs, n_sectors, ring_width_mm, r_max_mm
+        Geometry of :func:`pipeline.ct.radial_tessellation`; ``r_max_mm`` by default
+        covers the true specimen (:func:`pipeline.ct.ring_r_max` of its radius).
+
+    Notes
+    -----
+    With :math:`f_{p,e}` the fraction of phase :math:`p` in element :math:`e` (its voxels
+    over the element's specimen voxels, Ch. 4.6) of the segmentation and
+    :math:`f^*_{p,e}` of the truth, the element error is
+    :math:`\varepsilon_{p,e} = 100 (f_{p,e} - f^*_{p,e})` pp, and the ring error
+    :math:`\bar\varepsilon_{p,i} = 100 (\bar f_{p,i} - \bar f^*_{p,i})` with
+    :math:`\bar f` the mean over the sectors and discs of ring :math:`i`. The trend is
+    the least-squares slope of :math:`\bar\varepsilon_{p,i}` against the ring mid radius
+    over the interior rings (the rim ring, partly outside the specimen, is scored
+    apart). Voxel scores are those of :func:`pipeline.ct.phase_scores`, with
+    :math:`F_1 = 2 P R / (P + R)`.
+    """
+    predicted, truth = np.asarray(predicted), np.asarray(truth)
+    if predicted.shape != truth.shape:
+        raise InputError(f"labels: expected equal shapes, got {predicted.shape}, {truth.shape}")
+    voxel_volume = voxel_size_mm**3
+    if r_max_mm is None:
+        areas = (truth > 0).sum(axis=(1, 2))
+        radius_mm = float(np.sqrt(np.median(areas) / np.pi)) * voxel_size_mm
+        r_max_mm = ring_r_max(radius_mm, ring_width_mm)
+    geometry = {
+        "n_discs": n_discs,
+        "n_sectors": n_sectors,
+        "ring_width_mm": ring_width_mm,
+        "r_max_mm": r_max_mm,
+        "axis": axis,
+    }
+    measured = radial_tessellation(predicted, voxel_size_mm, **geometry)
+    true = radial_tessellation(truth, voxel_size_mm, **geometry)
+
+    f_true = true["volume_fraction"].values
+    f_meas = measured["volume_fraction"].values
+    centers = true["ring_center_mm"].values
+    ph, di, se, ri = np.meshgrid(
+        np.arange(len(PHASES)),
+        true["disc"].values,
+        true["sector"].values,
+        np.arange(centers.size),
+        indexing="ij",
+    )
+    ok = np.isfinite(f_true) & np.isfinite(f_meas)
+    elements = pd.DataFrame(
+        {
+            "phase": np.array(PHASES)[ph[ok]],
+            "disc": di[ok],
+            "sector": se[ok],
+            "ring": ri[ok] + 1,
+            "ring_center_mm": centers[ri[ok]],
+            "true_fraction": f_true[ok],
+            "measured_fraction": f_meas[ok],
+            "error_pp": 100.0 * (f_meas[ok] - f_true[ok]),
+        }
+    )
+
+    # Ring means over sectors, then over discs (NaN-aware, as the tessellation's means).
+    ring_true = _finite_mean(true["mean_volume_fraction"].values, axis=1)
+    ring_meas = _finite_mean(measured["mean_volume_fraction"].values, axis=1)
+    true_voxels = true["specimen_voxels"].values.sum(axis=(0, 1))
+    rim = int(np.flatnonzero(true_voxels > 0)[-1]) if true_voxels.any() else -1
+    rows, summary = [], []
+    scores = phase_scores(predicted, truth).set_index("phase")
+    for p, phase in enumerate(PHASES):
+        error = 100.0 * (ring_meas[p] - ring_true[p])
+        for i in range(centers.size):
+            rows.append(
+                {
+                    "phase": phase,
+                    "ring": i + 1,
+                    "ring_center_mm": centers[i],
+                    "true_fraction": ring_true[p, i],
+                    "measured_fraction": ring_meas[p, i],
+                    "error_pp": error[i],
+                    "rim": i == rim,
+                }
+            )
+        interior = (np.arange(centers.size) < rim) & np.isfinite(error)
+        recall, precision = scores.loc[phase, "recall"], scores.loc[phase, "precision"]
+        f1 = 2 * recall * precision / (recall + precision) if recall + precision > 0 else 0.0
+        mine = elements["phase"] == phase
+        summary.append(
+            {
+                "phase": phase,
+                "element_mae_pp": float(elements.loc[mine, "error_pp"].abs().mean()),
+                "max_ring_error_pp": float(np.max(np.abs(error[interior])))
+                if interior.any()
+                else float("nan"),
+                "rim_error_pp": float(error[rim]) if rim >= 0 else float("nan"),
+                "trend_pp_per_mm": _trend(centers[interior], error[interior]),
+                "recall": float(recall),
+                "precision": float(precision),
+                "f1": float(f1),
+                "true_fraction": float(scores.loc[phase, "true_fraction"]),
+                "predicted_fraction": float(scores.loc[phase, "predicted_fraction"]),
+            }
+        )
+    true_volume = float(np.count_nonzero(truth)) * voxel_volume
+    mask_volume = float(np.count_nonzero(predicted)) * voxel_volume
+    specimen = pd.DataFrame(
+        [
+            {
+                "true_volume_mm3": true_volume,
+                "mask_volume_mm3": mask_volume,
+                "volume_error_pct": 100.0 * (mask_volume - true_volume) / true_volume
+                if true_volume
+                else float("nan"),
+            }
+        ]
+    )
+    return QuantificationAccuracy(elements, pd.DataFrame(rows), pd.DataFrame(summary), specimen)
+
+
+def score_phantom(
+    spec,
+    *,
+    n_discs: int,
+    n_sectors: int,
+    ring_width_mm: float,
+    r_max_mm: float | None = None,
+    noise_seed: int = 0,
+    settings=None,
+    method: str = "unsmoothed-al",
+) -> QuantificationAccuracy:
+    """Segment and tessellate a phantom as ``ct-segment`` + ``ct-tessellate`` do, and score it.
+
+    The phantom (:class:`pipeline.synthetic.phantom.PhantomSpec`) is written as an
+    NRecon-style folder, read back, surveyed, thresholded to its true fractions (the
+    targets a perfect mass balance gives), labelled and tessellated about the fitted
+    axis; then scored with :func:`score_segmentation`.
+
+    Parameters
+    ----------
+    spec : PhantomSpec
+    n_discs, n_sectors, ring_width_mm, r_max_mm
+        Tessellation geometry; ``r_max_mm`` by default from the fitted specimen radius,
+        as ``ct-tessellate`` takes it.
+    noise_seed : int
+        Scan noise seed.
+    settings : PreprocessSettings, optional
+        Preprocessing (default: ``PreprocessSettings()``, the workflow's).
+    method : {"unsmoothed-al", "smoothed"}
+        Threshold method of :func:`pipeline.ct.scan_thresholds`.
+    """
+    from pipeline.ct._preprocess import PreprocessSettings
+    from pipeline.ct._segment import scan_histogram, scan_thresholds, segment_scan, survey_scan
+    from pipeline.io.ct_stack import open_stack
+    from pipeline.synthetic.phantom import phantom_structure, true_fractions, write_phantom
+
+    settings = PreprocessSettings() if settings is None else settings
+    truth, spheres = phantom_structure(spec)
+    with tempfile.TemporaryDirectory(prefix="compax-accuracy-") as tmp:
+        paths = write_phantom(
+            Path(tmp) / "scan",
+            spec,
+            name="scan",
+            noise_seed=noise_seed,
+            labels=truth,
+            aluminium_spheres=spheres,
+        )
+        stack = open_stack(paths["slices"])
+        survey = survey_scan(stack, settings, progress=False)
+        hist = scan_histogram(stack, survey, settings, progress=False)
+        thresholds = scan_thresholds(hist, true_fractions(truth), method=method)
+        predicted = np.zeros(stack.shape, np.uint8)
+        segment_scan(stack, survey, settings, thresholds, labels_out=predicted, progress=False)
+    if r_max_mm is None:
+        r_max_mm = ring_r_max(survey.radius_vox * survey.voxel_size_mm, ring_width_mm)
+    return score_segmentation(
+        predicted,
+        truth,
+        survey.voxel_size_mm,
+        axis=survey.axis,
+        n_discs=n_discs,
+        n_sectors=n_sectors,
+        ring_width_mm=ring_width_mm,
+        r_max_mm=r_max_mm,
+    )
