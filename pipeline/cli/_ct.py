@@ -166,7 +166,12 @@ def _register_tessellate(subparsers) -> None:
     p.add_argument("--n-discs", type=int, default=default("n_discs"))
     p.add_argument("--n-sectors", type=int, default=default("n_sectors"))
     p.add_argument("--ring-width-mm", type=float, default=default("ring_width_mm"))
-    p.add_argument("--r-max-mm", type=float, default=default("r_max_mm"))
+    p.add_argument(
+        "--r-max-mm",
+        type=float,
+        default=default("r_max_mm"),
+        help="outer ring radius (default: whole rings over the fitted specimen radius)",
+    )
     p.add_argument("--out", required=True, help="output netCDF")
     p.add_argument("--profiles-csv", required=True, help="output radial profiles CSV")
     p.set_defaults(func=_tessellate)

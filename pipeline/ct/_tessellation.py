@@ -159,7 +159,7 @@ def radial_tessellation(
     n_discs: int = 3,
     n_sectors: int = 20,
     ring_width_mm: float = 0.6,
-    r_max_mm: float = 12.0,
+    r_max_mm: float | None = 12.0,
     axis=None,
 ) -> xr.Dataset:
     r"""Volume fraction of each phase per disc × sector × ring element (thesis Ch. 4.6).
@@ -176,6 +176,8 @@ def radial_tessellation(
         Equal discs along the analysed height and equal angular sectors.
     ring_width_mm, r_max_mm : float
         Ring width and outer radius in mm; ``r_max_mm / ring_width_mm`` must be an integer.
+        ``r_max_mm=None``: whole rings over the specimen radius :math:`\sqrt{A/\pi}` of
+        the median area :math:`A` of ``labels > 0`` per slice (:func:`ring_r_max`).
     axis : SpecimenAxis or sequence, optional
         Specimen axis in voxel index units; by default fitted robustly through the
         centroids of ``labels > 0`` per slice (:func:`fit_axis`), which follows an offset
@@ -209,6 +211,16 @@ def radial_tessellation(
     """
     if voxel_size_mm <= 0 or not np.isfinite(voxel_size_mm):
         raise InputError(f"voxel_size_mm: expected a positive voxel size, got {voxel_size_mm}")
+    if len(labels.shape) != 3:
+        raise InputError(f"labels: expected a (Z, Y, X) volume, got shape {labels.shape}")
+    axis = _as_axis(axis)
+    if axis is None or r_max_mm is None:
+        centroids, areas = slice_centroids(labels)
+        if axis is None:
+            axis = fit_axis(centroids)
+        if r_max_mm is None:
+            radius_mm = float(np.sqrt(np.median(areas) / np.pi)) * voxel_size_mm
+            r_max_mm = ring_r_max(radius_mm, ring_width_mm)
     if n_discs < 1 or n_sectors < 1 or ring_width_mm <= 0 or r_max_mm <= 0:
         raise InputError("tessellation: expected positive n_discs, n_sectors, ring width, r_max")
     n_rings_float = r_max_mm / ring_width_mm
@@ -218,14 +230,9 @@ def radial_tessellation(
             f"tessellation: expected r_max_mm / ring_width_mm to be an integer, got "
             f"{r_max_mm} / {ring_width_mm}"
         )
-    if len(labels.shape) != 3:
-        raise InputError(f"labels: expected a (Z, Y, X) volume, got shape {labels.shape}")
     nz, ny, nx = labels.shape
     if nz < n_discs:
         raise InputError(f"labels: expected at least {n_discs} slices, got {nz}")
-    axis = _as_axis(axis)
-    if axis is None:
-        axis = fit_axis(slice_centroids(labels)[0])
     accumulator = TessellationAccumulator(
         labels.shape,
         voxel_size_mm,
@@ -267,19 +274,18 @@ class TessellationAccumulator:
         self.n_rings = int(round(r_max_mm / ring_width_mm))
         self.w = ring_width_mm / voxel_size_mm
         r_max = self.n_rings * self.w
-        for z in (0, nz - 1):
-            cy, cx = self.axis.at(z)
-            if (
-                cy - r_max < -0.5
-                or cx - r_max < -0.5
-                or cy + r_max > ny - 0.5
-                or cx + r_max > nx - 0.5
-            ):
-                raise InputError(
-                    f"tessellation: the r_max = {r_max_mm} mm circle about the specimen axis "
-                    f"(row {cy:.1f}, column {cx:.1f} in slice {z}) leaves the {ny} x {nx} "
-                    "field of view; expected the specimen centred in the image"
-                )
+        # The field of view: the largest circle about the axis inside every slice.
+        fov = min(
+            min(cy + 0.5, cx + 0.5, ny - 0.5 - cy, nx - 0.5 - cx)
+            for cy, cx in (self.axis.at(0), self.axis.at(nz - 1))
+        )
+        if r_max > fov:
+            raise InputError(
+                f"tessellation: r_max {r_max_mm:g} mm exceeds the field of view "
+                f"({max(fov, 0.0) * self.voxel_size_mm:.3g} mm from the specimen axis to the "
+                f"edge of the {ny} x {nx} slices); expected a smaller r_max, or none to take "
+                "it from the fitted specimen radius"
+            )
         self.n_elements = self.n_sectors * self.n_rings
         self.counts = np.zeros((self.n_discs, self.n_elements, len(PHASES) + 1), dtype=np.int64)
         self.disc_of_slice = (np.arange(nz) * self.n_discs // nz).astype(np.int64)

@@ -396,7 +396,7 @@ def ct_tessellate(
     n_discs: int,
     n_sectors: int,
     ring_width_mm: float,
-    r_max_mm: float,
+    r_max_mm: float | None = None,
     summary: PathLike | None = None,
     voxel_size_um: float | None = None,
 ):
@@ -409,9 +409,12 @@ def ct_tessellate(
     out, profiles_csv : str or Path
         Output netCDF of the tessellation and CSV of its radial profiles.
     n_discs, n_sectors, ring_width_mm, r_max_mm
-        Geometry of :func:`pipeline.ct.radial_tessellation`.
+        Geometry of :func:`pipeline.ct.radial_tessellation`. Without ``r_max_mm`` the
+        rings cover the fitted specimen radius in whole rings (:func:`pipeline.ct.ring_r_max`
+        of the summary's ``radius_vox``, or of the labels' median slice area).
     summary : str or Path, optional
-        Summary JSON of :func:`ct_segment`: the voxel size and the fitted specimen axis.
+        Summary JSON of :func:`ct_segment`: the voxel size, the fitted specimen axis and
+        radius.
     voxel_size_um : float, optional
         Voxel size (default: from ``summary``).
 
@@ -421,11 +424,11 @@ def ct_tessellate(
         The tessellation written to ``out``.
     """
     from pipeline.ct._compare import radial_profiles
-    from pipeline.ct._tessellation import SpecimenAxis, radial_tessellation
+    from pipeline.ct._tessellation import SpecimenAxis, radial_tessellation, ring_r_max
     from pipeline.io import provenance, write_csv_atomic, write_netcdf_atomic
     from pipeline.io.ct_stack import open_stack
 
-    axis = None
+    axis, radius_vox = None, None
     voxel = voxel_size_um
     inputs = [Path(labels)]
     if summary:
@@ -435,8 +438,11 @@ def ct_tessellate(
             fitted = record["survey"]["axis"]
             axis = SpecimenAxis(tuple(fitted["center_yx"]), tuple(fitted["slope_yx"]))
             voxel = voxel or record["voxel_size_um"]
+            radius_vox = record["survey"].get("radius_vox")
         inputs.append(path)
     stack = open_stack(labels, voxel_size_um=voxel)
+    if r_max_mm is None and radius_vox:
+        r_max_mm = ring_r_max(float(radius_vox) * stack.voxel_size_mm, ring_width_mm)
     geometry = {
         "n_discs": n_discs,
         "n_sectors": n_sectors,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import pandas as pd
@@ -61,8 +62,10 @@ def tessellation_geometry(cfg: WorkflowConfig, specimen_id: str, diameter_mm: fl
     :math:`D_\mathrm{CT}` the diameter of the scanned object: a phantom's ``diameter_mm``
     (config ``ct.phantoms``) for the specimen's first phantom scan, else the specimen
     itself (:math:`s = 1`, a real scan of the tested specimen). ``ring_width_mm`` and
-    ``r_max_mm`` are multiplied by :math:`s`; discs and sectors are counts and stay, so
-    FE ring :math:`k` lies at the same fraction of the radius as CT ring :math:`k`.
+    ``r_max_mm`` are multiplied by :math:`s` (without ``r_max_mm``: whole rings over the
+    FE specimen's radius, as ``ct-tessellate`` takes it from the fitted radius); discs
+    and sectors are counts and stay, so FE ring :math:`k` lies at the same fraction of the
+    radius as CT ring :math:`k`.
 
     Returns
     -------
@@ -76,10 +79,16 @@ def tessellation_geometry(cfg: WorkflowConfig, specimen_id: str, diameter_mm: fl
     column = "specimen_id" if "specimen_id" in scans.columns else "specimen"
     scanned = [s for s in scans.index[scans[column] == specimen_id] if s in phantoms]
     scale = diameter_mm / float(phantoms[scanned[0]]["diameter_mm"]) if scanned else 1.0
+    width = float(tess["ring_width_mm"]) * scale
+    if tess["r_max_mm"] is None:
+        # As ct-tessellate without r_max (pipeline.ct.ring_r_max): whole rings over R.
+        r_max = width * max(1, math.ceil(diameter_mm / 2 / width - 1e-9))
+    else:
+        r_max = float(tess["r_max_mm"]) * scale
     return {
         "n_discs": int(tess["n_discs"]),
         "n_sectors": int(tess["n_sectors"]),
-        "ring_width_mm": float(tess["ring_width_mm"]) * scale,
-        "r_max_mm": float(tess["r_max_mm"]) * scale,
+        "ring_width_mm": width,
+        "r_max_mm": r_max,
         "scale": scale,
     }

@@ -154,7 +154,8 @@ rule ct_tessellate:
         args=lambda wc, input, output: [
             "ct-tessellate", input.labels, "--summary", input.summary,
             "--n-discs", CT_TESS["n_discs"], "--n-sectors", CT_TESS["n_sectors"],
-            "--ring-width-mm", CT_TESS["ring_width_mm"], "--r-max-mm", CT_TESS["r_max_mm"],
+            "--ring-width-mm", CT_TESS["ring_width_mm"],
+            *(["--r-max-mm", CT_TESS["r_max_mm"]] if CT_TESS["r_max_mm"] is not None else []),
             "--out", output.tessellation, "--profiles-csv", output.profiles],
     threads: 2
     shell:

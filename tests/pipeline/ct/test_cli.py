@@ -296,3 +296,24 @@ def test_malformed_targets_and_summary_files(workflow, tmp_path):
     with pytest.raises(InputError, match=r"bad.json: cannot read a ct-segment summary"):
         _run(["ct-tessellate", outs["A"] / "labels.tif", "--summary", bad, "--out",
               tmp_path / "t.nc", "--profiles-csv", tmp_path / "p.csv"])  # fmt: skip
+
+
+def test_tessellate_r_max_from_the_fitted_radius(workflow, tmp_path, capsys):
+    from pipeline import cli
+
+    _, outs = workflow
+    out = outs["A"]
+    radius_mm = json.loads((out / "summary.json").read_text())["survey"]["radius_vox"] * 0.01
+    args = ["ct-tessellate", out / "labels.tif", "--summary", out / "summary.json",
+            "--n-sectors", 4, "--ring-width-mm", 0.05]  # fmt: skip
+    _run([*args, "--out", tmp_path / "t.nc", "--profiles-csv", tmp_path / "p.csv"])
+    with xr.open_dataset(tmp_path / "t.nc", engine="netcdf4") as ds:
+        r_max = float(ds["ring_edge_mm"].values[-1])
+    assert r_max - 0.05 < radius_mm <= r_max + 1e-9
+    code = cli.main([str(a) for a in [*args, "--r-max-mm", 12, "--out", tmp_path / "u.nc",
+                                      "--profiles-csv", tmp_path / "u.csv"]])  # fmt: skip
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "r_max 12 mm exceeds the field of view (" in err and " mm from the specimen" in err
+    assert "expected the specimen centred" not in err
+    assert not (tmp_path / "u.nc").exists()

@@ -124,3 +124,17 @@ def test_empty_labels_raise():
 def test_ring_width_must_divide_r_max():
     with pytest.raises(InputError, match="integer"):
         radial_tessellation(np.ones((6, 32, 32), np.uint8), 0.01, ring_width_mm=0.07, r_max_mm=0.1)
+
+
+def test_r_max_defaults_to_whole_rings_over_the_specimen_radius():
+    labels = _cylinder((6, 64, 64), radius=27)
+    ds = radial_tessellation(labels, 0.01, n_sectors=4, ring_width_mm=0.05, r_max_mm=None)
+    assert ds.sizes["ring"] == 6  # radius 0.27 mm -> r_max 0.3 mm
+    assert ds["ring_edge_mm"].values[-1] == pytest.approx(0.3)
+    assert int(ds["specimen_voxels"].sum()) == np.count_nonzero(labels)
+
+
+def test_r_max_beyond_field_of_view_names_it():
+    labels = _cylinder((6, 64, 64), radius=27)
+    with pytest.raises(InputError, match=r"r_max 12 mm exceeds the field of view \(0.32 mm"):
+        radial_tessellation(labels, 0.01, ring_width_mm=0.6, r_max_mm=12.0)
