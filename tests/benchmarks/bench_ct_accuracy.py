@@ -11,8 +11,8 @@ the ring error against 0.3 pp/mm, the specimen volume error against 0.1 %, the e
 the aluminium ring errors are held to 0.5 pp. A missed target prints "NOT met" and the
 exit status is 1. Options:
 
-``--diameter-mm 2.9 --height-mm 0.6``  the phantom (default: 5.7 Mvox at 10 µm, about a
-                                      minute on 2 cores; the thesis's specimen is
+``--diameter-mm 2.9 --height-mm 0.6``  the phantom (default: 5.7 Mvox at 10 µm, under two
+                                      minutes on 2 cores; the thesis's specimen is
                                       ``--diameter-mm 25.2 --height-mm 9.54``);
 ``--voxels-um 10 20``                 voxel sizes;
 ``--hard-aluminium``                  aluminium as hard-labelled voxels instead of partial
