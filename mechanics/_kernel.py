@@ -208,7 +208,7 @@ def _integrate(
     inv_m = 1.0 / m
 
     # Virgin state at lambda_3 = 1: z = z_ref = 0, f_inf = c, phi_max = sqrt(3).
-    # E = exp(-beta_c (z - z_ref)) is carried along instead of recomputed (one exp less
+    # E = exp(-beta_c (z - z_ref)) is carried along rather than recomputed (one exp less
     # per step); it restarts at 1 at every reversal.
     lam_old = 1.0
     inv_lam_old = 1.0
@@ -352,7 +352,7 @@ def uniaxial_stress(
         Apply the damage factor (1 - D).
     s0_elastic : bool
         Start from :math:`\tilde{\mathbf S}_j(0) = \mathbf S^e_{\mathrm{iso},j}(\mathbf I)`
-        (:math:`\zeta_j(0) = 0`) instead of :math:`\tilde{\mathbf S}_j(0) = \mathbf 0`.
+        (:math:`\zeta_j(0) = 0`) in place of :math:`\tilde{\mathbf S}_j(0) = \mathbf 0`.
     out : (n,) float64 ndarray
         Receives the nominal stress :math:`\sigma_n = -\lambda_{3,n} S_{33,n}`, MPa,
         compression positive.

@@ -57,7 +57,7 @@ def reference_history(
     lam3 : sequence of float
         Axial stretches :math:`\lambda_3 = 1 - \varepsilon`; the material starts virgin at 1.
     s0_elastic : bool
-        :math:`\tilde{\mathbf S}_j(0) = \mathbf S^e_{\mathrm{iso},j}(\mathbf I)` instead of 0.
+        :math:`\tilde{\mathbf S}_j(0) = \mathbf S^e_{\mathrm{iso},j}(\mathbf I)` in place of 0.
 
     Returns
     -------

@@ -86,7 +86,7 @@ def calibrate(
     warn : bool, default True
         Emit an :class:`IdentifiabilityWarning` when some parameters are not identified.
     **options
-        The fields of the three groups as keywords, instead of the group:
+        The fields of the three groups as keywords, in place of the group:
         ``n_ogden``, ``n_branches``, ``n_branch_terms`` (M, N, P), ``fit_offset``,
         ``damage``, ``strain_offset``, ``bounds`` (a :class:`CalibrationBounds` or a dict),
         ``alpha_signs``, ``branch_alpha_signs`` of :class:`ParameterSpace`; ``strategy``,

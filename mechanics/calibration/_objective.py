@@ -44,7 +44,7 @@ class Objective:
         Map from the free vector to the model parameters.
     elastic_start : bool, default False
         Start the internal variables at :math:`\tilde{\mathbf S}_j(0) =
-        \mathbf S^e_{\mathrm{iso},j}(\mathbf I)` instead of zero (see
+        \mathbf S^e_{\mathrm{iso},j}(\mathbf I)` in place of zero (see
         :func:`mechanics.simulate_uniaxial`).
 
     Notes

@@ -542,7 +542,7 @@ def _update_points(
         Receive the first Piola–Kirchhoff stress, the tangent (when ``tangent``) and the
         states at step n+1.
     tangent, literal : bool
-        Compute the tangent; use the literal form (DEV inside Eq. 5.20) instead of the
+        Compute the tangent; use the literal form (DEV inside Eq. 5.20) rather than the
         thesis-consistent one (DEV of the assembled branch stress).
     mu_e, beta_e : (1, M) float64 ndarray
         Elastic Ogden branch, :math:`\beta = \alpha/2 - 1`.

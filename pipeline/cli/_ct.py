@@ -117,7 +117,7 @@ def _register_segment(subparsers) -> None:
     p.add_argument(
         "--cupping-coefficient",
         type=float,
-        help="use this cupping coefficient (e.g. the first scan's) instead of fitting",
+        help="use this cupping coefficient (e.g. the first scan's) rather than fitting",
     )
     p.add_argument(
         "--cupping-from",

@@ -163,7 +163,7 @@ def survey_scan(
     stack : CTStack or (Z, Y, X) uint8/uint16 array-like
     settings : PreprocessSettings
     cupping_coefficient : float, optional
-        Use this cupping coefficient instead of fitting it (e.g. the value of the first
+        Use this cupping coefficient rather than fitting it (e.g. the value of the first
         scan of the specimen, so that all its scans get the same correction).
     progress : bool, optional
         Show a progress bar (default: when stderr is a terminal).

@@ -263,7 +263,7 @@ def ct_segment(
         from the mass balance of ``formulations``, ``formulation``, ``weight_g`` (g) and
         ``height_mm`` (the measured specimen height, mm).
     cupping_coefficient : float, optional
-        Use this cupping coefficient instead of fitting it.
+        Use this cupping coefficient rather than fitting it.
     cupping_from : str or Path, optional
         Use the cupping coefficient of another scan's summary (the specimen's first scan).
     scheduler : str, optional

@@ -50,7 +50,7 @@ def recommend_strain_levels(
         Residual strain after unloading from :math:`\epsilon_\mathrm{max,cyclic}` (the
         lower bound of the minimum level); 0 when not given.
     strain_max : float, optional
-        Maximum level chosen otherwise (85-30: 9 % or 15 %), instead of the 80 % rule.
+        Maximum level chosen otherwise (85-30: 9 % or 15 %), in place of the 80 % rule.
     ultimate_fraction : float
         Fraction of the mean ultimate strain taken as the maximum level (0.8).
     min_fraction : float

@@ -75,7 +75,7 @@ class PhantomSpec:
         signal spread over the wide Gaussian :math:`\sigma_t` (voxels), as scatter and
         the detector's glare spread it. Both kernels conserve the mean gray value.
     aluminium_partial_volume : bool
-        Render each aluminium sphere by its partial volume in the image instead of as its
+        Render each aluminium sphere by its partial volume in the image rather than as its
         hard-labelled voxels: a voxel at distance :math:`d` from a sphere of radius
         :math:`a` (voxels) gets the weight :math:`\min(1, \max(0, a + 1/2 - d))`,
         normalised so that the sphere's weights over the binder and aluminium voxels it
