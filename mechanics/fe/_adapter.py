@@ -85,6 +85,23 @@ class MaterialAdapter:
         )
         return self.material.reversals(state, new_state)
 
+    def free_reversals(self, F: np.ndarray, statevars: np.ndarray) -> np.ndarray:
+        """:meth:`reversals`, from the last update when it was at ``F`` and ``statevars``
+        (the residual of a converged Newton iteration was): no extra update then."""
+        key = self._key
+        if not (
+            self.switching
+            and key is not None
+            and np.array_equal(key[0], F)
+            and np.array_equal(key[1], statevars)
+        ):
+            return self.reversals(F, statevars)
+        new_state = self._value[2]
+        return self.material.free_reversals(
+            statevars.reshape(statevars.shape[0], -1).T,
+            new_state.reshape(new_state.shape[0], -1).T,
+        )
+
     def _stress(self, x):
         P, _, new_state = self._evaluate(x[0], x[-1])
         # FElupe adds the pressure term in place; hand out a copy, keep the cache intact

@@ -308,7 +308,7 @@ class _Model:
             force = -float(result.fun.reshape(-1, 2)[self.top, 0].sum())
             conflicts = 0
             if decisions is not None:
-                free = self.adapter.reversals(self.field.extract()[0], statevars)
+                free = self.adapter.free_reversals(self.field.extract()[0], statevars)
                 conflicts = int(np.count_nonzero(free != decisions))
             best = (self.solid.checkpoint(), force, decisions, conflicts)
             if conflicts == 0:

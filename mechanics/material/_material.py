@@ -341,6 +341,24 @@ class EndochronicDamage:
         new = np.asarray(new_state)[:, 10]
         return (old * new < 0.0).astype(np.int8)
 
+    @staticmethod
+    def free_reversals(state: ArrayLike, new_state: ArrayLike) -> np.ndarray:
+        r"""1 where the reversal rule (Eq. 5.34) decides freely that the step from
+        ``state`` to the deformation of ``new_state`` reverses :math:`\phi`, whatever
+        decisions were imposed to compute ``new_state``, else 0.
+
+        The rule depends only on :math:`\phi_{n+1}` and :math:`\bar{\mathbf C}_{n+1}`
+        (both in ``new_state``) and on the state at n: a reversal where the deformation has
+        changed and :math:`\phi` moved against the sign of its last nonzero increment.
+        A solver that froze the decisions during its iterations gets the free ones at the
+        solution without another update.
+        """
+        old = np.asarray(state)
+        new = np.asarray(new_state)
+        changed = np.any((new[:, :6] - old[:, :6]) ** 2 > 0.0, axis=1)
+        moved = np.sign(new[:, 6] - old[:, 6])
+        return (changed & (moved * old[:, 10] < 0.0)).astype(np.int8)
+
     def state_variables(self, state: ArrayLike) -> dict[str, np.ndarray]:
         r"""Named internal variables of each point.
 

@@ -361,3 +361,25 @@ def test_numba_kernel_equals_the_numpy_implementation(measure):
         np.testing.assert_allclose(dPdF_np, dPdF, atol=1e-11 * np.abs(dPdF).max())
         np.testing.assert_allclose(new_np, new, atol=1e-12)
         state = new
+
+
+@given(seed=st.integers(0, 2**31 - 1))
+@settings(max_examples=25, deadline=None)
+def test_free_reversals_from_a_frozen_update_equal_the_free_update(seed):
+    """The decisions the rule takes freely (Eq. 5.34) are recovered from an update whose
+    decisions were imposed: a solver needs no extra update to check its frozen ones."""
+    material = EndochronicDamage(presets.load("85-15"))
+    rng = np.random.default_rng(seed)
+    n = 16
+    H = 0.05 * rng.standard_normal((n, 3, 3))
+    state = material.initial_state(n)
+    for t in (0.5, 1.0, 0.7 + 0.6 * rng.random()):
+        _, _, state = material.update(np.eye(3) + t * H, state, tangent=False)
+    F = np.eye(3) + (0.6 + 0.8 * rng.random((n, 1, 1))) * H
+    _, _, free = material.update(F, state, tangent=False)
+    expected = material.reversals(state, free)
+    imposed = rng.integers(0, 2, n).astype(np.int8)
+    _, _, frozen = material.update(F, state, tangent=False, reversal=imposed)
+    np.testing.assert_array_equal(material.free_reversals(state, frozen), expected)
+    unchanged = material.update(np.eye(3) + 0.9 * H, state, tangent=False)[2]
+    assert not material.free_reversals(unchanged, unchanged).any()
