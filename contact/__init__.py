@@ -12,6 +12,8 @@ curvature
     n-term curvature-corrected law: pressure, radius and force (Eqs 2.19-2.35, Appendix B).
 impingement
     Contact impingement (Eq. 2.37).
+simple_compression
+    A sphere between rigid plates under the closed laws: load and contact radius (Fig. 2.9).
 similarity
     Similarity solution for rigid-plastic spheres and its ideally plastic limit (Eqs 3.3-3.15).
 semimechanistic
@@ -22,6 +24,7 @@ refit
     Refitting the law's material-function constants to single-particle FE curves (Ch. 3.4).
 
 All laws are pure, vectorised functions of arrays; the hot kernels are compiled with numba.
+Bad input raises :class:`ContactError` (a :class:`ValueError`).
 """
 
 from . import (
@@ -34,17 +37,21 @@ from . import (
     refit,
     semimechanistic,
     similarity,
+    simple_compression,
 )
 from ._constants import LOADINGS, THESIS_CONSTANTS, MaterialConstants
+from ._errors import ContactError
 from .design import TABLE_3_1, Design, DesignBounds, maxpro_criterion, space_filling_design
 from .refit import ContactCurve
 from .semimechanistic import SemiMechanisticLaw, minimum_lambda, radius_coefficients
+from .simple_compression import simple_compression_curves
 
 __all__ = [
     "LOADINGS",
     "TABLE_3_1",
     "THESIS_CONSTANTS",
     "ContactCurve",
+    "ContactError",
     "Design",
     "DesignBounds",
     "MaterialConstants",
@@ -61,5 +68,7 @@ __all__ = [
     "refit",
     "semimechanistic",
     "similarity",
+    "simple_compression",
+    "simple_compression_curves",
     "space_filling_design",
 ]

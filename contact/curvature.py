@@ -504,7 +504,7 @@ def four_term_contact(
     Instead of the radicals of Eq. 2.34 it finds the same root of Eq. 2.33 by three Halley
     steps from the two-term radius (Eq. 2.26, an upper bound of the root); the result agrees
     with :func:`contact_radius` to round-off for :math:`0 \le \gamma+\gamma_\mathrm{NL} \le
-    2\min(R_1, R_2)`, and the loop is about three times faster than the radicals.  Then
+    2\min(R_1, R_2)`, and the loop is faster than the radicals.  Then
     :math:`P = 4E^* a^3(\mathbb{A}/3 + 2\mathbb{B}a^2/15 + 3\mathbb{C}a^4/35
     + 4\mathbb{D}a^6/63)`.
     """

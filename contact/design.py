@@ -35,6 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.stats import qmc
 
 from ._constants import LOADINGS
+from ._errors import ContactError
 
 __all__ = [
     "CONSISTENCY_TOL",
@@ -76,9 +77,9 @@ class DesignBounds:
         for name in ("E", "sigma_y", "nu", "ratio"):
             lo, hi = getattr(self, name)
             if not (0.0 < lo < hi):
-                raise ValueError(f"bounds.{name} must satisfy 0 < min < max, got {(lo, hi)}")
+                raise ContactError(f"bounds.{name} must satisfy 0 < min < max, got {(lo, hi)}")
         if self.nu[1] >= 0.5:
-            raise ValueError(f"bounds.nu must stay below 0.5, got {self.nu}")
+            raise ContactError(f"bounds.nu must stay below 0.5, got {self.nu}")
 
     def array(self) -> NDArray:
         """(4, 2) array of (min, max) for E, sigma_y, nu, E/sigma_y."""
@@ -247,7 +248,7 @@ class _Problem:
         hi = np.minimum(b[1, 1], E / b[3, 0])
         empty = lo > hi
         if np.all(empty):
-            raise ValueError(f"the bounds admit no material with E/sigma_y in {tuple(b[3])}")
+            raise ContactError(f"the bounds admit no material with E/sigma_y in {tuple(b[3])}")
         # rows whose E admits no sigma_y take the E of a random admissible row
         if np.any(empty):
             donors = rng.choice(np.flatnonzero(~empty), size=int(empty.sum()))
@@ -374,11 +375,11 @@ def space_filling_design(
     :math:`\lambda_\mathrm{min}` (Eq. 3.29); other bounds may not.
     """
     if n < 2:
-        raise ValueError(f"a design needs n >= 2 points, got {n}")
+        raise ContactError(f"a design needs n >= 2 points, got {n}")
     if len(loadings) == 0 or len(set(loadings)) != len(loadings):
-        raise ValueError(f"loadings must be distinct and non-empty, got {loadings}")
+        raise ContactError(f"loadings must be distinct and non-empty, got {loadings}")
     if starts < 1 or sweeps < 1 or grid < 8:
-        raise ValueError(f"need starts >= 1, sweeps >= 1, grid >= 8; got {starts, sweeps, grid}")
+        raise ContactError(f"need starts >= 1, sweeps >= 1, grid >= 8; got {starts, sweeps, grid}")
     rng = np.random.default_rng(seed)
     balanced = np.arange(n) % len(loadings)
     problem = _Problem(bounds)

@@ -37,6 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares, lsq_linear
 
 from ._constants import LOADINGS, THESIS_CONSTANTS, MaterialConstants
+from ._errors import ContactError
 from .semimechanistic import SemiMechanisticLaw
 
 __all__ = [
@@ -90,19 +91,19 @@ class ContactCurve:
 
     def __post_init__(self) -> None:
         if self.loading not in LOADINGS:
-            raise ValueError(f"loading must be one of {LOADINGS}, got {self.loading!r}")
+            raise ContactError(f"loading must be one of {LOADINGS}, got {self.loading!r}")
         arrays = {}
         for name in ("gamma", "radius", "hardness"):
             arrays[name] = np.asarray(getattr(self, name), dtype=float).reshape(-1)
             object.__setattr__(self, name, arrays[name])
         if not arrays["gamma"].shape == arrays["radius"].shape == arrays["hardness"].shape:
-            raise ValueError(
+            raise ContactError(
                 "gamma, radius and hardness must have the same length, got "
                 f"{[a.size for a in arrays.values()]}"
             )
         g = arrays["gamma"]
         if g.size < 4 or np.any(np.diff(g) <= 0) or g[0] <= 0 or g[-1] >= 2 * self.R:
-            raise ValueError("gamma must hold >= 4 increasing values inside (0, 2R)")
+            raise ContactError("gamma must hold >= 4 increasing values inside (0, 2R)")
 
     @property
     def lam(self) -> float:
@@ -194,7 +195,9 @@ def fit_radius(
     if sc:
         lam = np.array([c.lam for c in sc])
         if np.unique(lam).size < 3:
-            raise ValueError("fitting alpha, beta, delta needs SC curves of >= 3 distinct lambda")
+            raise ContactError(
+                "fitting alpha, beta, delta needs SC curves of >= 3 distinct lambda"
+            )
         D = np.array([calibrate_radius_parameters(c) for c in sc])
         fitted = []
         for i in range(3):
@@ -316,7 +319,7 @@ def fit_peak(
     sampled maximum of :math:`\bar H` (where the elastic and elasto-plastic regimes hold).
     """
     if np.unique([c.lam for c in curves]).size < 3:
-        raise ValueError("fitting h_max and gamma_h_max needs curves of >= 3 distinct lambda")
+        raise ContactError("fitting h_max and gamma_h_max needs curves of >= 3 distinct lambda")
     masks = [np.arange(c.gamma.size) < _first_peak(c.hardness) for c in curves]
     return _fit_hardness(curves, base, ("h_max", "gamma_h_max"), masks)
 
@@ -352,7 +355,7 @@ def fit_softening(
     if not sc:
         return base
     if np.unique([c.lam for c in sc]).size < 3:
-        raise ValueError("fitting q and r needs SC curves of >= 3 distinct lambda")
+        raise ContactError("fitting q and r needs SC curves of >= 3 distinct lambda")
     masks = [np.ones(c.gamma.size, dtype=bool) for c in sc]
     return _fit_hardness(sc, base, ("q", "r"), masks)
 
@@ -387,7 +390,7 @@ def fit_compressibility(
         return base
     zeta = {c.E / (3.0 * (1.0 - 2.0 * c.nu) * c.sigma_y) for c in confined}
     if len(zeta) < 2:
-        raise ValueError("fitting l needs DC/HC curves of >= 2 distinct zeta")
+        raise ContactError("fitting l needs DC/HC curves of >= 2 distinct zeta")
     masks = []
     for c in confined:
         peak = _first_peak(c.hardness)

@@ -36,6 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
 from ._constants import LOADINGS, THESIS_CONSTANTS, MaterialConstants
+from ._errors import ContactError
 
 __all__ = [
     "REGIMES",
@@ -101,7 +102,7 @@ def radius_coefficients(
 
 def _check_loading(loading: str) -> None:
     if loading not in LOADINGS:
-        raise ValueError(f"loading must be one of {LOADINGS}, got {loading!r}")
+        raise ContactError(f"loading must be one of {LOADINGS}, got {loading!r}")
 
 
 def _c2(lam: ArrayLike, A_sum: float, constants: MaterialConstants) -> NDArray:
@@ -152,7 +153,7 @@ def minimum_lambda(constants: MaterialConstants = THESIS_CONSTANTS) -> float:
         f = _c2(grid, 4.0, constants) - 1.0
     up = np.flatnonzero((f[:-1] < 0.0) & (f[1:] >= 0.0))
     if up.size == 0:
-        raise ValueError("c2 = 1 has no root for these constants")
+        raise ContactError("c2 = 1 has no root for these constants")
     i = up[-1]
     return float(brentq(lambda x: _c2(x, 4.0, constants) - 1.0, grid[i], grid[i + 1], xtol=1e-13))
 
@@ -253,7 +254,7 @@ def quintic_coefficients(
                 -144.0 * R**5 * Gamma,
             ]
         )
-    raise ValueError(f"the minimum-hardness quintic exists for 'DC' and 'HC', got {loading!r}")
+    raise ContactError(f"the minimum-hardness quintic exists for 'DC' and 'HC', got {loading!r}")
 
 
 def minimum_hardness_displacement(
@@ -286,7 +287,9 @@ def minimum_hardness_displacement(
     real = roots[np.abs(roots.imag) <= 1e-9 * np.abs(roots)].real
     positive = real[real > 0.0]
     if positive.size != 1:
-        raise ValueError(f"expected one positive real root of the {loading} quintic, got {roots}")
+        raise ContactError(
+            f"expected one positive real root of the {loading} quintic, got {roots}"
+        )
     return float(positive[0])
 
 
@@ -315,7 +318,7 @@ def inverse_density(gamma: ArrayLike, R: float, loading: str) -> NDArray:
         return 6.0 / np.pi * x
     if loading == "HC":
         return 6.0 / np.pi * x**3
-    raise ValueError(f"the Voronoi cell is defined for 'DC' and 'HC', got {loading!r}")
+    raise ContactError(f"the Voronoi cell is defined for 'DC' and 'HC', got {loading!r}")
 
 
 def _displacement_from_chi(chi: float, R: float, loading: str) -> float:
@@ -505,7 +508,7 @@ class SemiMechanisticLaw:
 
     Raises
     ------
-    ValueError
+    ContactError
         If :math:`\lambda < \lambda_\mathrm{min}` (Eq. 3.29), for an unknown loading, or
         if the regime boundaries come out of order for the given constants.
 
@@ -566,7 +569,7 @@ class SemiMechanisticLaw:
     ) -> None:
         _check_loading(loading)
         if not (E > 0 and sigma_y > 0 and R > 0 and 0.0 < nu < 0.5):
-            raise ValueError(
+            raise ContactError(
                 f"need E > 0, sigma_y > 0, R > 0 and 0 < nu < 0.5; got E={E}, nu={nu}, "
                 f"sigma_y={sigma_y}, R={R}"
             )
@@ -576,7 +579,7 @@ class SemiMechanisticLaw:
         self.zeta = E / (3.0 * (1.0 - 2.0 * nu) * sigma_y)
         lam_min = minimum_lambda(constants)
         if self.lam < lam_min:
-            raise ValueError(
+            raise ContactError(
                 f"lambda = E/((1 - nu^2) sigma_y) = {self.lam:.6g} is below the validity limit "
                 f"lambda_min = {lam_min:.4f} of the semi-mechanistic law (c2 >= 1, Eq. 3.29)"
             )
@@ -659,7 +662,7 @@ class SemiMechanisticLaw:
         if self.loading != "SC":
             bounds = (*bounds, self.gamma_zp, 2.0 * self.R)
         if not all(b0 < b1 for b0, b1 in zip(bounds[:-1], bounds[1:], strict=True)):
-            raise ValueError(
+            raise ContactError(
                 f"regime boundaries out of order for lambda={self.lam:.6g}, "
                 f"zeta={self.zeta:.6g}, loading={self.loading}: {bounds}"
             )
@@ -752,7 +755,7 @@ class SemiMechanisticLaw:
         """
         k = REGIMES.index(regime)
         if k >= 3 and self.loading == "SC":
-            raise ValueError(f"regime {regime!r} does not exist for simple compression")
+            raise ContactError(f"regime {regime!r} does not exist for simple compression")
         g = np.ascontiguousarray(np.asarray(gamma, dtype=float).reshape(-1))
         H, dH = np.empty(g.shape), np.empty(g.shape)
         _branch_array(k, g, self._w, H, dH)
@@ -774,7 +777,7 @@ class SemiMechanisticLaw:
             the secondary displacement :math:`\gamma_s = \tau\gamma^\omega` (Eq. 3.54).
         """
         if self.loading != "DC":
-            raise ValueError("secondary contacts exist for die compaction ('DC') only")
+            raise ContactError("secondary contacts exist for die compaction ('DC') only")
         g = np.asarray(gamma, dtype=float)
         gamma_s = secondary_displacement(g, self.lam, self.constants)
         a, H, P, _ = self.evaluate(gamma_s)

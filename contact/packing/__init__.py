@@ -3,13 +3,16 @@
 Compaction is a sequence of quasi-static load steps; in each step the force balance of every
 particle, with forces from an analytical contact law of :mod:`contact` (Hertz, the nonlocal
 formulation with curvature corrections), is solved by a Newton trust-region method with an
-analytic sparse Jacobian.
+analytic sparse Jacobian.  The solver's tunables are a :class:`SolverOptions`, accepted by
+:func:`solve_step` and :func:`die_compaction`; ``docs/packing-solver.md`` records the measured
+alternatives behind them.
 """
 
 from ._contacts import Contacts, detect_contacts, effective_radius, impinged_pairs
 from ._die import Packing, die_compaction, die_walls, random_packing, spatial_order
 from ._march import march
 from ._model import ContactLaw, CylindricalDie, Plane, Spheres
+from ._options import SolverOptions
 from ._single import CONFIGURATIONS, single_particle, single_particle_walls
 from ._solver import StepResult, relative_residual, solve_step
 
@@ -20,6 +23,7 @@ __all__ = [
     "CylindricalDie",
     "Packing",
     "Plane",
+    "SolverOptions",
     "Spheres",
     "StepResult",
     "detect_contacts",

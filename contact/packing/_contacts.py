@@ -107,9 +107,9 @@ def candidate_pairs(x: NDArray, R: NDArray, gap: float) -> tuple[NDArray, NDArra
     """Pairs ``i < j`` of spheres (centres ``x``, radii ``R``) closer than ``R_i + R_j + gap``.
 
     ``scipy.spatial.cKDTree`` finds the pairs within the reach of the two largest spheres; a
-    compiled loop keeps those within their own (at N = 10,000: 100,000 pairs, of which half
-    are kept, in 0.3 ms instead of 8 ms with NumPy, as long as the query).  The contact
-    candidates of the solver and the Verlet list of FIRE (:mod:`._jamming`).
+    compiled loop keeps those within their own (far cheaper than the same filter in NumPy,
+    which costs as much as the query).  The contact candidates of the solver and the Verlet
+    list of FIRE (:mod:`._jamming`).
     """
     pairs = cKDTree(x).query_pairs(2.0 * R.max() + gap, output_type="ndarray")
     if pairs.size == 0:
@@ -148,7 +148,7 @@ def detect_contacts(
     margin : float
         Gap below which a pair is kept as a candidate, mm.
     pairs : tuple of two (P,) int ndarrays, optional
-        Reuse this candidate list of particle pairs instead of a new search.
+        Reuse this candidate list of particle pairs rather than search anew.
 
     Returns
     -------
@@ -283,7 +283,7 @@ def evaluate_law(gamma_eff: NDArray, contacts: Contacts) -> tuple[NDArray, NDArr
 
     for every *n*, the classical stiffness of a frictionless axisymmetric contact.  Four terms
     are evaluated by the compiled :func:`contact.curvature.four_term_contact` (the same root,
-    to round-off, three times faster than the radicals).
+    to round-off, faster than the radicals).
     """
     return law_at(gamma_eff, contacts.coeffs, contacts.E_star)
 

@@ -17,10 +17,13 @@ import xarray as xr
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from contact import ContactError
+
 from ._contacts import CYLINDER, PAIR, effective_radius, impinged_pairs
 from ._jamming import _REL_TOL, jam, relax
 from ._march import march
 from ._model import ContactLaw, CylindricalDie, Plane, Spheres
+from ._options import SolverOptions
 
 __all__ = ["Packing", "die_compaction", "die_walls", "random_packing", "spatial_order"]
 
@@ -61,11 +64,8 @@ def spatial_order(x: NDArray) -> NDArray:
     """Permutation that puts the centres ``x`` in the leaf order of a k-d tree.
 
     Neighbours then lie close in memory, and the contact loops of FIRE read and scatter
-    within the cache: at N = 100,000 the force kernel of a FIRE step (500,000 candidate
-    pairs) took 5.3 ms in this order against 7.3 ms in random order (0.58 ms at N = 10,000,
-    where all of its arrays fit in the 2-MiB L2 cache of a core), and a FIRE step of the first
-    Hertz load step, Verlet rebuilds included, 6.9 ms against 8.7-9.8 ms.  The order is that
-    of ``scipy.spatial.cKDTree.indices``.
+    within the cache, which matters once their arrays outgrow the L2 cache of a core.  The
+    order is that of ``scipy.spatial.cKDTree.indices``.
     """
     return cKDTree(x).indices
 
@@ -114,7 +114,7 @@ def random_packing(
 
     Raises
     ------
-    ValueError
+    ContactError
         ``jammed=False`` and ``density`` is above the jamming density, so that overlaps remain.
     """
     rng = np.random.default_rng(seed)
@@ -143,7 +143,7 @@ def random_packing(
             zero=0.1 * overlap * R.min(),
         )
         if worst > overlap * R.min():
-            raise ValueError(
+            raise ContactError(
                 f"density: {density} is above the jamming density of this packing "
                 f"(overlaps of {worst / R.min():.2g} R_min remain); use jammed=True"
             )
@@ -213,6 +213,7 @@ def die_compaction(
     loading_steps: int = 20,
     unloading_steps: int = 10,
     tol: float = 1e-8,
+    options: SolverOptions = SolverOptions(),  # noqa: B008 (frozen, shared safely)
 ) -> xr.Dataset:
     r"""Compact a packing with the top punch to ``target_density``, then unload.
 
@@ -228,6 +229,8 @@ def die_compaction(
         Unloading returns the punch to its start.
     tol : float
         Relative force residual required at every step.
+    options : SolverOptions
+        Tunables of the solver of every load step (:func:`contact.packing.solve_step`).
 
     Returns
     -------
@@ -241,7 +244,7 @@ def die_compaction(
     area = np.pi * packing.die_radius**2
     H_end = packing.spheres.volume / (area * target_density)
     if H_end >= H0:
-        raise ValueError(
+        raise ContactError(
             "target_density: must exceed the initial relative density "
             f"{packing.relative_density:.3f}"
         )
@@ -258,7 +261,15 @@ def die_compaction(
         y[:, 2] *= (H0 - s_new) / (H0 - s_old)
         return y
 
-    results = march(packing.spheres, walls_at, law, targets, tol=tol, predictor=predictor)
+    results = march(
+        packing.spheres,
+        walls_at,
+        law,
+        targets,
+        tol=tol,
+        predictor=predictor,
+        solver_options={"options": options},
+    )
     rows = []
     for s, res in zip(targets, results, strict=True):
         if res is None:
@@ -270,15 +281,12 @@ def die_compaction(
         values = np.array([np.nan if r is None else r[name] for r in rows], dtype=float)
         data[name] = ("step", values, {"units": units, "long_name": long_name})
     phase = np.array(["initial"] + ["loading"] * loading_steps + ["unloading"] * unloading_steps)
+    displacement = {"units": "mm", "long_name": "top punch displacement"}
     return xr.Dataset(
         data,
         coords={
             "step": ("step", np.arange(targets.size), {"long_name": "load step"}),
-            "punch_displacement_mm": (
-                "step",
-                targets,
-                {"units": "mm", "long_name": "top punch displacement"},
-            ),
+            "punch_displacement_mm": ("step", targets, displacement),
             "phase": ("step", phase, {"long_name": "loading phase"}),
         },
         attrs={

@@ -119,8 +119,8 @@ class LinearSolver:
 
         Sparse LU up to ``direct_max`` unknowns (exact when fresh), otherwise one V-cycle of
         the smoothed-aggregation hierarchy; either is kept for later calls until :meth:`report`
-        marks it stale (the stiffness changes little between Newton iterations: at N = 1000
-        the factorisations took half the time of a nonlocal step).  ``None`` if the
+        marks it stale (the stiffness changes little between Newton iterations, and fresh
+        factorisations at every one dominated the cost of a nonlocal step).  ``None`` if the
         factorisation fails.
         """
         if M.shape[0] <= self.direct_max:
@@ -149,9 +149,8 @@ class LinearSolver:
 
         pyamg estimates the spectral radius that weights the prolongation smoother from a
         random start vector of NumPy's global generator, so that the hierarchy, and with it
-        every later Newton iterate, differed from run to run (at N = 10,000 the first Hertz
-        load step took 13 Newton iterations in one run and 37 in the next, and the packings
-        parted from there).  The generator is seeded for the set-up and then restored.
+        every later Newton iterate, differed from run to run (and the packings parted from
+        there).  The generator is seeded for the set-up and then restored.
         """
         n = A.shape[0]
         B = np.zeros((n, 3))

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from contact import ContactError
+
 __all__ = ["ContactLaw", "CylindricalDie", "Plane", "Spheres"]
 
 LAWS = ("hertz", "nonlocal")
@@ -45,9 +47,9 @@ class Spheres:
         self.E = np.broadcast_to(np.asarray(self.E, dtype=float), (n,)).copy()
         self.nu = np.broadcast_to(np.asarray(self.nu, dtype=float), (n,)).copy()
         if np.any(self.radius <= 0) or np.any(self.E <= 0):
-            raise ValueError("Spheres: radius and E must be positive")
+            raise ContactError("Spheres: radius and E must be positive")
         if np.any((self.nu < -1.0) | (self.nu >= 0.5)):
-            raise ValueError("Spheres: nu must lie in (-1, 0.5)")
+            raise ContactError("Spheres: nu must lie in (-1, 0.5)")
 
     def __len__(self) -> int:
         return self.position.shape[0]
@@ -121,7 +123,7 @@ class ContactLaw:
     terms : int
         Number of curvature-correction terms *n* (Eqs 2.19-2.35); 1 is uncorrected.
     radius_correction : bool
-        Report the effective contact radius :math:`a'` of Eq. 2.6 instead of *a*.  It does not
+        Report the effective contact radius :math:`a'` of Eq. 2.6 in place of *a*.  It does not
         change the forces (Eq. 2.6 is a push-forward of the reference contact radius).
     """
 
@@ -131,9 +133,9 @@ class ContactLaw:
 
     def __post_init__(self) -> None:
         if self.kind not in LAWS:
-            raise ValueError(f"ContactLaw.kind: expected one of {LAWS}, got {self.kind!r}")
+            raise ContactError(f"ContactLaw.kind: expected one of {LAWS}, got {self.kind!r}")
         if int(self.terms) < 1:
-            raise ValueError("ContactLaw.terms: expected an integer >= 1")
+            raise ContactError("ContactLaw.terms: expected an integer >= 1")
 
     @property
     def nonlocal_(self) -> bool:

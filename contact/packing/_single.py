@@ -19,6 +19,8 @@ import numpy as np
 import xarray as xr
 from numpy.typing import ArrayLike
 
+from contact import ContactError
+
 from ._contacts import effective_radius, impinged_pairs
 from ._march import march
 from ._model import ContactLaw, Plane, Spheres
@@ -46,7 +48,9 @@ def single_particle_walls(configuration: str, R: float, delta: float) -> list[Pl
         Named by contact family: "vertical", "lateral_x", "lateral_y", "oblique".
     """
     if configuration not in CONFIGURATIONS:
-        raise ValueError(f"configuration: expected one of {CONFIGURATIONS}, got {configuration!r}")
+        raise ContactError(
+            f"configuration: expected one of {CONFIGURATIONS}, got {configuration!r}"
+        )
     lateral = delta if configuration == "hydrostatic" else 0.0
     walls = []
     for axis, name, shift in (
@@ -98,7 +102,7 @@ def single_particle(
     terms : int
         Curvature-correction terms *n* (1 = uncorrected).
     radius_correction : bool
-        Report :math:`a'` of Eq. 2.6 instead of *a*.
+        Report :math:`a'` of Eq. 2.6 in place of *a*.
     tol : float
         Relative force residual required at every step.
 
@@ -125,7 +129,7 @@ def single_particle(
     """
     gamma = np.asarray(gamma, dtype=float).reshape(-1)
     if gamma.size and (gamma[0] < 0 or np.any(np.diff(gamma) < 0)):
-        raise ValueError("gamma: expected non-decreasing values >= 0")
+        raise ContactError("gamma: expected non-decreasing values >= 0")
     contact_law = ContactLaw(law, int(terms), bool(radius_correction))
     sphere = Spheres(np.zeros((1, 3)), R, E, nu)
     walls0 = single_particle_walls(configuration, R, 0.0)

@@ -93,7 +93,7 @@ def steihaug_cg(
     first (a floppy mode: :math:`|\mathbf{d}^T\mathbf{H}\mathbf{d}|` below
     :data:`ZERO_CURVATURE` :math:`\mathbf{d}^T\mathbf{M}\mathbf{d}`, where
     :math:`\mathbf{M}` holds only the small shift) ends the iteration inside the region
-    instead of running to its boundary.
+    rather than running to its boundary.
     """
     p = np.zeros_like(g)
     r = g.copy()

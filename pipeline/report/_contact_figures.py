@@ -9,87 +9,18 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from scipy.optimize import brentq  # noqa: E402
 
 from contact._table_3_2 import extreme_lambda_materials  # noqa: E402
-from contact.curvature import contact_force, contact_radius, curvature_coefficients  # noqa: E402
-from contact.hertz import effective_modulus, hertz_force, hertz_radius  # noqa: E402
-from contact.nonlocal_contact import nonlocal_compliance  # noqa: E402
-from contact.radius_correction import (  # noqa: E402
-    local_radial_compliance,
-    nonlocal_radial_compliance_pi,
-)
 from contact.semimechanistic import SemiMechanisticLaw  # noqa: E402
+from contact.simple_compression import (  # noqa: E402
+    simple_compression_curves as rubber_sphere_curves,
+)
 
 __all__ = ["contact_figures", "rubber_sphere_curves"]
 
 # Tatara's rubber sphere (Ch. 1.2, 2.5)
 RUBBER = {"E": 1.85, "nu": 0.48, "R": 10.0}
 _COLOURS = {1: "black", 2: "tab:red", 3: "tab:green", 4: "tab:blue"}
-
-
-def rubber_sphere_curves(
-    strain: np.ndarray, E: float = 1.85, nu: float = 0.48, R: float = 10.0
-) -> dict[str, dict[str, np.ndarray]]:
-    r"""Simple compression of an elastic sphere between rigid plates (Fig. 2.9).
-
-    The plate contact with displacement :math:`\delta` is reported as the equivalent contact of
-    two equal spheres, :math:`\gamma = 2\delta`; each sphere carries the opposite contact at
-    :math:`\theta = \pi` with the same force, so
-    :math:`\gamma_\mathrm{NL} = 2P/n^\mathrm{NL}(\pi)` and the force solves
-    :math:`P = P_n(\gamma + \gamma_\mathrm{NL}(P))` (its smallest positive root; ``nan``
-    where the nonlocal formulation has no equilibrium).  The corrected laws use the effective
-    radius of Eq. 2.6 with the exact opposite-force compliance (Eq. 2.13).
-
-    Parameters
-    ----------
-    strain : (M,) ndarray
-        :math:`\gamma/2R`.
-    E, nu, R : float
-        Material and radius (MPa, -, mm).
-
-    Returns
-    -------
-    curves : dict
-        For "Hertz", "nonlocal", "2-term", "3-term", "4-term": ``force`` (F/πR²) and
-        ``radius`` (a/R or a'/R).
-    """
-    gamma = 2.0 * R * np.asarray(strain, dtype=float)
-    E_star = effective_modulus(E, nu, E, nu)
-    A = 2.0 / R
-    c_pi = nonlocal_compliance(np.pi, E, nu, R)
-    curves = {"Hertz": {"force": hertz_force(gamma, E_star, A), "radius": hertz_radius(gamma, A)}}
-    for n in (1, 2, 3, 4):
-        coeffs = curvature_coefficients(R, R, n)
-
-        def residual(P, g, coeffs=coeffs):
-            return P - contact_force(contact_radius(g + 2.0 * c_pi * P, coeffs), coeffs, E_star)
-
-        force = np.array([_smallest_root(residual, g, E * R**2) for g in gamma])
-        a = contact_radius(gamma + 2.0 * c_pi * force, coeffs)
-        if n > 1:
-            with np.errstate(invalid="ignore", divide="ignore"):
-                u = local_radial_compliance(a, E, nu, R) + nonlocal_radial_compliance_pi(
-                    a, E, nu, R
-                )
-            a = np.where(a > 0, a + force * np.nan_to_num(u), 0.0)
-        curves["nonlocal" if n == 1 else f"{n}-term"] = {"force": force, "radius": a}
-    for values in curves.values():
-        values["force"] = values["force"] / (np.pi * R**2)
-        values["radius"] = values["radius"] / R
-    return curves
-
-
-def _smallest_root(residual, g: float, scale: float) -> float:
-    """Smallest positive force balancing the nonlocal law; nan where none exists."""
-    if g <= 0.0:
-        return 0.0
-    grid = np.geomspace(1e-12 * scale, 1e3 * scale, 120)
-    values = np.array([residual(P, g) for P in grid])
-    up = np.flatnonzero((values[:-1] < 0.0) & (values[1:] >= 0.0))
-    if up.size == 0:
-        return np.nan
-    return brentq(residual, grid[up[0]], grid[up[0] + 1], args=(g,), xtol=1e-14 * scale)
 
 
 def _rubber_figure(path: Path) -> dict:

@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from contact.packing import ContactLaw, Spheres, die_compaction, random_packing
-from contact.packing import _solver as S
+from contact.packing import ContactLaw, Spheres, die_compaction, random_packing, solve_step
 from contact.packing._die import die_walls
 
 # packings whose first load step failed before rattlers, unjamming and the wall stiffness of
@@ -64,9 +63,7 @@ def test_force_balance_at_every_converged_step():
         if previous is not None:
             x[:, 2] *= height / previous_height
         spheres = Spheres(x, packing.spheres.radius, packing.spheres.E, packing.spheres.nu)
-        result = S.solve_step(
-            spheres, die_walls(packing.die_radius, height), law, previous=previous
-        )
+        result = solve_step(spheres, die_walls(packing.die_radius, height), law, previous=previous)
         assert result.converged
         previous, previous_height = result, height
         c, P = result.contacts, result.force
@@ -89,7 +86,7 @@ def test_regularisation_does_not_change_the_converged_forces():
     x[:, 2] *= 0.95
     spheres = Spheres(x, packing.spheres.radius, packing.spheres.E, packing.spheres.nu)
     results = [
-        S.solve_step(spheres, walls, ContactLaw("hertz"), regularisation=mu) for mu in (1e-9, 1e-5)
+        solve_step(spheres, walls, ContactLaw("hertz"), regularisation=mu) for mu in (1e-9, 1e-5)
     ]
     assert all(r.converged for r in results)
     # same equilibrium: punch and die-wall forces agree (a rattler may sit anywhere in its
@@ -102,7 +99,7 @@ def test_regularisation_does_not_change_the_converged_forces():
 def test_lifted_punch_gives_exact_zero_forces():
     packing = random_packing(30, seed=3)
     walls = die_walls(packing.die_radius, 1.05 * packing.height)
-    result = S.solve_step(packing.spheres, walls, ContactLaw("nonlocal", 4, True))
+    result = solve_step(packing.spheres, walls, ContactLaw("nonlocal", 4, True))
     assert result.converged and result.unloaded
     assert np.all(result.force == 0.0)
     assert result.residual == 0.0

@@ -11,11 +11,23 @@ from hypothesis import strategies as st
 
 from contact.curvature import corrected_contact
 from contact.nonlocal_contact import nonlocal_compliance
-from contact.packing import ContactLaw, Spheres
+from contact.packing import ContactLaw, SolverOptions, Spheres, solve_step
+from contact.packing import _coupled as coupled_module
+from contact.packing import _fire as K
 from contact.packing import _jamming as J
-from contact.packing import _solver as S
-from contact.packing._contacts import candidate_pairs, nonlocal_sum, triplets
+from contact.packing import _nonlocal as nonlocal_module
+from contact.packing import _predictor as F
+from contact.packing._contacts import (
+    candidate_pairs,
+    detect_contacts,
+    evaluate_law,
+    nonlocal_sum,
+    triplets,
+)
 from contact.packing._die import die_compaction, die_walls, random_packing, spatial_order
+from contact.packing._system import _System, relative_residual
+
+OPTIONS = SolverOptions()
 
 
 @pytest.mark.parametrize(("kind", "terms"), [("hertz", 1), ("nonlocal", 1), ("nonlocal", 3)])
@@ -27,18 +39,18 @@ def test_jacobian_matches_finite_differences(kind, terms):
     E, nu = rng.uniform(1, 2, n), rng.uniform(0.2, 0.45, n)
     walls = die_walls(0.75, 1.0)
     law = ContactLaw(kind, terms)
-    system = S._System(Spheres(x.copy(), R, E, nu), walls, law, 0.3)
+    system = _System(Spheres(x.copy(), R, E, nu), walls, law, 0.3)
     contacts = system.contacts(x.copy())
     P = None
     if law.nonlocal_:
-        P = S.evaluate_law(contacts.gamma, contacts)[1] * rng.uniform(0.5, 1.5, len(contacts))
-    J = system.evaluate(x.copy(), P, contacts, True)["J"].toarray()
+        P = evaluate_law(contacts.gamma, contacts)[1] * rng.uniform(0.5, 1.5, len(contacts))
+    J = system.evaluate(x.copy(), P, contacts, jacobian=True).J.toarray()
     z0 = np.r_[x.ravel(), [] if P is None else P]
 
     def residual(z):
         xx = z[: 3 * n].reshape(-1, 3)
-        c = S.detect_contacts(Spheres(xx, R, E, nu), walls, terms, 0.3, system.pairs)
-        return system.evaluate(xx, z[3 * n :] if law.nonlocal_ else None, c, False)["r"]
+        c = detect_contacts(Spheres(xx, R, E, nu), walls, terms, 0.3, system.pairs)
+        return system.evaluate(xx, z[3 * n :] if law.nonlocal_ else None, c).r
 
     h = 1e-7
     J_fd = np.column_stack(
@@ -71,7 +83,7 @@ def test_packing_forces_match_finite_differences_of_the_energy():
     R = rng.uniform(0.2, 0.3, n)
     i, j = candidate_pairs(x, R, 0.1)
     F = np.zeros_like(x)
-    U0 = J._forces(x, R, 0.6, 1.0, i, j, F)
+    U0 = K._forces(x, R, 0.6, 1.0, i, j, F)
     assert U0 > 0.0
     h = 1e-7
     F_fd = np.zeros_like(x)
@@ -82,8 +94,8 @@ def test_packing_forces_match_finite_differences_of_the_energy():
             xm[k, a] -= h
             scratch = np.zeros_like(x)
             F_fd[k, a] = -(
-                J._forces(xp, R, 0.6, 1.0, i, j, scratch)
-                - J._forces(xm, R, 0.6, 1.0, i, j, scratch)
+                K._forces(xp, R, 0.6, 1.0, i, j, scratch)
+                - K._forces(xm, R, 0.6, 1.0, i, j, scratch)
             ) / (2 * h)
     np.testing.assert_allclose(F, F_fd, atol=1e-6 * np.abs(F).max())
 
@@ -176,7 +188,7 @@ def test_force_balance_of_the_converged_packing(small_run):
     x = packing.spheres.position.copy()
     x[:, 2] *= 0.97
     spheres = Spheres(x, packing.spheres.radius, packing.spheres.E, packing.spheres.nu)
-    result = S.solve_step(spheres, walls, ContactLaw("hertz"))
+    result = solve_step(spheres, walls, ContactLaw("hertz"))
     assert not result.unloaded
     c, P = result.contacts, result.force
     net = np.zeros((len(spheres), 3))
@@ -187,8 +199,7 @@ def test_force_balance_of_the_converged_packing(small_run):
     assert np.abs(net).max() <= 1e-8 * P[P > 0].mean()
 
 
-@pytest.mark.parametrize("method", ["fire", "lbfgs"])
-def test_relax_reaches_a_force_balanced_minimum(method):
+def test_relax_reaches_a_force_balanced_minimum():
     packing = random_packing(40, seed=0)
     R = packing.spheres.radius
     x = packing.spheres.position.copy()
@@ -196,21 +207,14 @@ def test_relax_reaches_a_force_balanced_minimum(method):
     h = 0.97 * packing.height
     i, j = candidate_pairs(x, R, R.min())
     F = np.zeros_like(x)
-    U_start = J._forces(x, R, packing.die_radius, h, i, j, F)
-    y, _ = J.relax(x, R, packing.die_radius, h, f_tol=1e-14 * R.min(), rel_tol=1e-7, method=method)
+    U_start = K._forces(x, R, packing.die_radius, h, i, j, F)
+    y, _ = J.relax(x, R, packing.die_radius, h, f_tol=1e-14 * R.min(), rel_tol=1e-7)
     i, j = candidate_pairs(y, R, R.min())
-    local = np.empty((J._PAIR_BLOCKS, len(R), 3))
+    local = np.empty((K._PAIR_BLOCKS, len(R), 3))
     ps, ws = np.zeros(i.size), np.zeros((len(R), 3))
-    U, mean_force, _ = J._overlap_forces(y, R, packing.die_radius, h, i, j, ps, ws, F, local)
+    U, mean_force, _ = K._overlap_forces(y, R, packing.die_radius, h, i, j, ps, ws, F, local)
     assert 0.0 < U < U_start
     assert np.abs(F).max() <= 1e-7 * mean_force
-
-
-def test_relax_rejects_an_unknown_method():
-    packing = random_packing(20, seed=0)
-    s = packing.spheres
-    with pytest.raises(ValueError, match="method"):
-        J.relax(s.position, s.radius, packing.die_radius, packing.height, f_tol=1.0, method="cg")
 
 
 def _violent_start(n=40, squeeze=0.8):
@@ -227,7 +231,7 @@ def _fire_calls(x, R, die_radius, h, i, j, chunks, max_move=np.inf):
     v, state = np.zeros_like(x), np.array([0.02, 0.1, 0.0, 0.1, 0.0])
     ps, ws = np.zeros(i.size), np.zeros((len(R), 3))
     for steps in chunks:
-        done, _ = J._fire(x, v, state, R, die_radius, h, i, j, ps, ws, 0.0, max_move, steps)
+        done, _ = K._fire(x, v, state, R, die_radius, h, i, j, ps, ws, 0.0, max_move, steps)
     return x, done
 
 
@@ -252,7 +256,7 @@ def test_fire_stops_before_a_particle_moves_past_max_move():
     y, steps = _fire_calls(x.copy(), R, die_radius, h, i, j, [100_000], max_move)
     assert steps < 100_000
     moved = np.linalg.norm(y - x, axis=1).max()
-    assert max_move - 2 * J._STEP_CAP * R.min() < moved <= max_move
+    assert max_move - 2 * K._STEP_CAP * R.min() < moved <= max_move
 
 
 def _compressed(n=30, seed=3, squeeze=0.97):
@@ -270,26 +274,26 @@ def _compressed(n=30, seed=3, squeeze=0.97):
 def test_fire_with_held_shifts_balances_the_shifted_forces():
     """The FIRE predictor of the nonlocal fixed point minimises the shifted overlaps."""
     packing, walls, spheres = _compressed()
-    system = S._System(spheres, walls, ContactLaw(), 0.5 * spheres.radius.min())
+    system = _System(spheres, walls, ContactLaw(), 0.5 * spheres.radius.min())
     x = spheres.position.copy()
     c = system.contacts(x)
     closed = c.gamma > 0
     shift = 0.3 * c.gamma[closed].mean() * np.random.default_rng(0).uniform(-1, 1, len(c))
     system.set_shift(c, shift)
-    y, c_y = S._fire_predictor(system, x, c, 1e-8)
-    shifted = system.evaluate(y, None, c_y, False)
-    assert S.relative_residual(shifted["r"], None, shifted["P"]) <= 1.01 * S.FIRE_TOL
+    y, c_y = F._fire_predictor(system, x, c, 1e-8, options=OPTIONS)
+    shifted = system.evaluate(y, None, c_y)
+    assert relative_residual(shifted.r, None, shifted.P) <= 1.01 * OPTIONS.fire_tol
     system.shift = None
-    plain = system.evaluate(y, None, c_y, False)
-    assert S.relative_residual(plain["r"], None, plain["P"]) > 1e3 * S.FIRE_TOL
+    plain = system.evaluate(y, None, c_y)
+    assert relative_residual(plain.r, None, plain.P) > 1e3 * OPTIONS.fire_tol
 
 
 @pytest.mark.parametrize("terms", [1, 4])
-def test_nonlocal_fixed_point_solves_force_balance_and_contact_law(monkeypatch, terms):
+def test_nonlocal_fixed_point_solves_force_balance_and_contact_law(terms):
     """The converged state of the fixed point satisfies the coupled equations (Eq. 2.17)."""
-    monkeypatch.setattr(S, "COUPLED_NEWTON_MAX", 0)  # no fallback to the coupled Newton
+    options = SolverOptions(coupled_newton_max=0)  # no fallback to the coupled Newton
     packing, walls, spheres = _compressed()
-    result = S.solve_step(spheres, walls, ContactLaw("nonlocal", terms))
+    result = solve_step(spheres, walls, ContactLaw("nonlocal", terms), options=options)
     _assert_nonlocal_equilibrium(result, spheres)
 
 
@@ -300,25 +304,25 @@ def test_first_inner_solve_of_the_fixed_point_stops_at_a_hundredth_of_the_start_
     for a hundredth of the coupled residual of the start, not of ``tol`` (which cost a
     10,000-sphere step 190 s), and the step still converges to ``tol``."""
     starts, tolerances = [], []
-    fixed_point, newton = S._fixed_point, S._stationary_newton
+    fixed_point, newton = nonlocal_module._fixed_point, nonlocal_module._stationary_newton
 
-    def spy_fixed_point(inner, system, x, contacts, solver, **options):
+    def spy_fixed_point(inner, system, x, contacts, solver, control):
         # the coupled residual of the start, from the forces of the held shifts
-        held = inner.evaluate(x, None, contacts, False)
-        full = system.evaluate(x, held["P"], contacts, False)
-        starts.append(S.relative_residual(full["r"][: 3 * system.N], full["r_law"], full["P"]))
+        held = inner.evaluate(x, None, contacts)
+        full = system.evaluate(x, held.P, contacts)
+        starts.append(relative_residual(full.r[: 3 * system.N], full.r_law, full.P))
         tolerances.append([])
-        return fixed_point(inner, system, x, contacts, solver, **options)
+        return fixed_point(inner, system, x, contacts, solver, control)
 
-    def spy_newton(*args, **options):
-        tolerances[-1].append(options["tol"])
-        return newton(*args, **options)
+    def spy_newton(system, x, contacts, solver, control):
+        tolerances[-1].append(control.tol)
+        return newton(system, x, contacts, solver, control)
 
-    monkeypatch.setattr(S, "_fixed_point", spy_fixed_point)
-    monkeypatch.setattr(S, "_stationary_newton", spy_newton)
+    monkeypatch.setattr(nonlocal_module, "_fixed_point", spy_fixed_point)
+    monkeypatch.setattr(nonlocal_module, "_stationary_newton", spy_newton)
     packing, walls, spheres = _compressed()
     tol = 1e-8
-    result = S.solve_step(spheres, walls, ContactLaw("nonlocal", 4), tol=tol)
+    result = solve_step(spheres, walls, ContactLaw("nonlocal", 4), tol=tol)
     _assert_nonlocal_equilibrium(result, spheres)
     assert starts[0] > 100.0 * tol  # the start is off balance
     for start, asked in zip(starts, tolerances, strict=True):
@@ -327,14 +331,17 @@ def test_first_inner_solve_of_the_fixed_point_stops_at_a_hundredth_of_the_start_
 
 def test_coupled_newton_with_gmres_converges_from_a_fixed_point_iterate(monkeypatch):
     """The polish of systems too large for LU: block-preconditioned GMRES Newton steps."""
-    monkeypatch.setattr(S, "COUPLED_NEWTON_MAX", 0)  # no sparse LU of the coupled Jacobian
-    monkeypatch.setattr(S, "COUPLED_KRYLOV_START", 1.0)
-    monkeypatch.setattr(S, "FIXED_POINT_ITERATIONS", 1)  # the fixed point cannot converge
+    options = SolverOptions(
+        coupled_newton_max=0,  # no sparse LU of the coupled Jacobian
+        coupled_krylov_start=1.0,
+        fixed_point_iterations=1,  # the fixed point cannot converge
+    )
     calls = []
-    krylov = S._coupled_krylov
-    monkeypatch.setattr(S, "_coupled_krylov", lambda *a: calls.append(1) or krylov(*a))
+    krylov = coupled_module._coupled_krylov
+    spy = lambda *a: calls.append(1) or krylov(*a)  # noqa: E731
+    monkeypatch.setattr(coupled_module, "_coupled_krylov", spy)
     packing, walls, spheres = _compressed()
-    result = S.solve_step(spheres, walls, ContactLaw("nonlocal", 4))
+    result = solve_step(spheres, walls, ContactLaw("nonlocal", 4), options=options)
     assert calls
     _assert_nonlocal_equilibrium(result, spheres)
 
@@ -380,7 +387,7 @@ def test_compiled_nonlocal_sum_is_eq_2_17(seed):
     s = Spheres(
         spheres.position, spheres.radius, rng.uniform(1.0, 3.0, n), rng.uniform(0.2, 0.45, n)
     )
-    c = S._System(s, walls, ContactLaw("nonlocal"), 0.5 * s.radius.min()).contacts(s.position)
+    c = _System(s, walls, ContactLaw("nonlocal"), 0.5 * s.radius.min()).contacts(s.position)
     P = rng.normal(size=len(c)) * (rng.uniform(size=len(c)) < 0.8)
     expected = _eq_2_17(c, P, s)
     assert triplets(c).c.size > 2 * len(c) and (c.j < 0).any()  # pairs and walls share particles
@@ -395,12 +402,12 @@ def test_hertz_force_is_the_one_term_law_and_its_approach_the_inverse(gamma, R):
     """FIRE's force (n = 1) as the packing law computes it, and the approach of a force."""
     x = np.array([[0.0, 0.0, R - 0.5 * gamma], [0.0, 0.0, 2.1 * R - gamma]])
     spheres = Spheres(x, np.array([R, 1.1 * R]), 2.0, 0.3)
-    c = S.detect_contacts(spheres, die_walls(5.0, 10.0), 1, 0.5 * R, None)
+    c = detect_contacts(spheres, die_walls(5.0, 10.0), 1, 0.5 * R, None)
     closed = c.gamma > 0
     assert np.any(closed & (c.j >= 0)) and np.any(closed & (c.j < 0))  # the pair and the punch
-    P = S._hertz_force(c.gamma, c)
-    np.testing.assert_allclose(P, S.evaluate_law(c.gamma, c)[1], rtol=1e-12, atol=0.0)
-    back = S._hertz_approach(P, c)
+    P = F._hertz_force(c.gamma, c)
+    np.testing.assert_allclose(P, evaluate_law(c.gamma, c)[1], rtol=1e-12, atol=0.0)
+    back = F._hertz_approach(P, c)
     np.testing.assert_allclose(back[closed], c.gamma[closed], rtol=1e-10)
 
 
@@ -415,14 +422,16 @@ def test_damped_nonlocal_dynamics_settle_at_the_nonlocal_equilibrium(terms):
     packing, walls, spheres = _compressed()
     margin = 0.5 * spheres.radius.min()
     law = ContactLaw("nonlocal", terms)
-    coupled = S._System(spheres, walls, law, margin)
-    held = S._System(spheres, walls, ContactLaw("hertz", terms), margin)
+    coupled = _System(spheres, walls, law, margin)
+    held = _System(spheres, walls, ContactLaw("hertz", terms), margin)
     x = spheres.position.copy()
     c = held.contacts(x)
     held.set_shift(c, np.zeros(len(c)))
-    y, c = S._fire_predictor(held, x, c, 1e-8, 0.0, coupled=coupled, follow_tol=0.0)
+    y, c = F._fire_predictor(
+        held, x, c, 1e-8, options=OPTIONS, start_tol=0.0, coupled=coupled, follow_tol=0.0
+    )
     s = held.shift_on(c)
-    P = S.evaluate_law(c.gamma + s, c)[1]
+    P = evaluate_law(c.gamma + s, c)[1]
     mean = P[P > 0].mean()
     gamma_nl = _eq_2_17(c, P, spheres)
     _, P_law = corrected_contact(c.gamma + gamma_nl, c.coeffs, c.E_star)
@@ -449,8 +458,8 @@ def test_followed_shifts_step_towards_the_n_term_nonlocal_force(terms):
     _, walls, spheres = _compressed(squeeze=0.95)
     R = spheres.radius
     margin = 0.5 * R.min()
-    coupled = S._System(spheres, walls, ContactLaw("nonlocal", terms), margin)
-    held = S._System(
+    coupled = _System(spheres, walls, ContactLaw("nonlocal", terms), margin)
+    held = _System(
         Spheres(spheres.position.copy(), R, spheres.E, spheres.nu),
         walls,
         ContactLaw("hertz", terms),
@@ -460,7 +469,7 @@ def test_followed_shifts_step_towards_the_n_term_nonlocal_force(terms):
     x = spheres.position.copy()
     c = held.contacts(x)
     held.set_shift(c, 0.3 * c.gamma[c.gamma > 0].mean() * rng.uniform(-1.0, 1.0, len(c)))
-    follow = S._FollowedShifts(coupled, held)
+    follow = F._FollowedShifts(coupled, held, OPTIONS)
     i, j = candidate_pairs(x, R, R.min())
     for moved in (False, True, True):
         if moved:
@@ -468,14 +477,14 @@ def test_followed_shifts_step_towards_the_n_term_nonlocal_force(terms):
         c = held.contacts(x)
         c = _subset(c, c.gamma > -margin)  # the solver's list may hold pairs that moved apart
         now = held.shift_on(c)
-        P = S._hertz_force(c.gamma + now, c)
+        P = F._hertz_force(c.gamma + now, c)
         gamma_eff = c.gamma + _eq_2_17(c, P, spheres)
         _, Pn = corrected_contact(np.maximum(gamma_eff, 0.0), c.coeffs, c.E_star)
-        target = np.where(Pn > 0, S._hertz_approach(Pn, c), gamma_eff) - c.gamma
-        expected = now + S.FOLLOW_MIXING * (target - now)
+        target = np.where(Pn > 0, F._hertz_approach(Pn, c), gamma_eff) - c.gamma
+        expected = now + OPTIONS.follow_mixing * (target - now)
         ps, ws, change, steps = follow(x, i, j)
         follow.store()
-        assert (P > 0).sum() > len(spheres) and steps == S.FOLLOW_INTERVAL
+        assert (P > 0).sum() > len(spheres) and steps == OPTIONS.follow_interval
         assert change == pytest.approx(np.abs(P - Pn).max() / P[P > 0].mean(), rel=1e-9)
         scale = np.abs(expected).max()
         np.testing.assert_allclose(held.shift_on(c), expected, rtol=0.0, atol=1e-12 * scale)
@@ -496,18 +505,18 @@ def test_followed_shifts_step_towards_the_n_term_nonlocal_force(terms):
 def test_update_interval_halves_only_while_the_residual_stops_falling():
     """The interval of the followed shifts stays while the residual falls and halves, down to
     FOLLOW_INTERVAL_MIN, for every FOLLOW_PATIENCE updates without a new low (an oscillation)."""
-    falling = S._UpdateInterval()
-    assert {falling.after(0.5**k) for k in range(500)} == {S.FOLLOW_INTERVAL}
-    stalled = S._UpdateInterval()
-    wait = S.FOLLOW_PATIENCE
+    falling = F._UpdateInterval(OPTIONS)
+    assert {falling.after(0.5**k) for k in range(500)} == {OPTIONS.follow_interval}
+    stalled = F._UpdateInterval(OPTIONS)
+    wait = OPTIONS.follow_patience
     steps = [stalled.after(0.1 * (1.0 + 0.5 * (k % 2))) for k in range(6 * wait + 1)]
-    assert steps[:wait] == [S.FOLLOW_INTERVAL] * wait
-    assert steps[wait] == S.FOLLOW_INTERVAL // 2  # PATIENCE updates after the first low
-    assert steps[-1] == min(steps) == S.FOLLOW_INTERVAL_MIN
-    again = S._UpdateInterval()
+    assert steps[:wait] == [OPTIONS.follow_interval] * wait
+    assert steps[wait] == OPTIONS.follow_interval // 2  # PATIENCE updates after the first low
+    assert steps[-1] == min(steps) == OPTIONS.follow_interval_min
+    again = F._UpdateInterval(OPTIONS)
     for _ in range(wait + 1):
         again.after(0.1)
-    assert again.after(0.01) == S.FOLLOW_INTERVAL // 2  # a new low keeps the shorter lag
+    assert again.after(0.01) == OPTIONS.follow_interval // 2  # a new low keeps the shorter lag
 
 
 @pytest.mark.parametrize("seed", [3, 5])

@@ -6,10 +6,13 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from contact.packing import ContactLaw, Spheres, random_packing
-from contact.packing import _solver as S
+from contact.packing import ContactLaw, SolverOptions, Spheres, random_packing, solve_step
+from contact.packing import _hertz as hertz_module
 from contact.packing._die import die_walls
+from contact.packing._hertz import _minimise_energy
 from contact.packing._linear import LinearSolver
+from contact.packing._options import StepControl
+from contact.packing._system import _System, relative_residual
 from contact.packing._trust import steihaug_cg
 
 
@@ -18,7 +21,7 @@ def _system(seed=0, n=12, law=None):
     x = rng.uniform([-0.4, -0.4, 0.1], [0.4, 0.4, 0.9], (n, 3))
     R = rng.uniform(0.2, 0.3, n)
     law = ContactLaw() if law is None else law
-    system = S._System(Spheres(x.copy(), R, 1.5, 0.3), die_walls(0.6, 1.0), law, 0.3)
+    system = _System(Spheres(x.copy(), R, 1.5, 0.3), die_walls(0.6, 1.0), law, 0.3)
     return system, x
 
 
@@ -34,25 +37,25 @@ def test_force_is_minus_the_gradient_of_the_contact_energy(terms, shifted):
         shift[nearest_open] = 0.01 - c.gamma[nearest_open]
         system.set_shift(c, shift)
         assert np.any((c.gamma < 0) & (c.gamma + shift > 0))
-    out = system.evaluate(x.copy(), None, c, False)
-    assert out["P"].max() > 0.0
+    out = system.evaluate(x.copy(), None, c)
+    assert out.P.max() > 0.0
 
     def energy(z):
         xx = z.reshape(-1, 3)
         cc = system.contacts(xx)
-        return system.evaluate(xx, None, cc, False, energy=True)["U"]
+        return system.evaluate(xx, None, cc, energy=True).U
 
     h = 1e-6
     z0 = x.ravel()
     grad = np.array([(energy(z0 + h * e) - energy(z0 - h * e)) / (2 * h) for e in np.eye(z0.size)])
-    np.testing.assert_allclose(-out["r"], grad, atol=1e-6 * np.abs(grad).max())
+    np.testing.assert_allclose(-out.r, grad, atol=1e-6 * np.abs(grad).max())
 
 
 def test_consistent_hessian_is_symmetric_and_indefinite_the_preconditioner_psd():
     system, x = _system(seed=2)
     c = system.contacts(x.copy())
-    H = -system.evaluate(x.copy(), None, c, True)["J"].toarray()
-    M = -system.evaluate(x.copy(), None, c, True, "psd")["J"].toarray()
+    H = -system.evaluate(x.copy(), None, c, jacobian=True).J.toarray()
+    M = -system.evaluate(x.copy(), None, c, jacobian=True, geometric="psd").J.toarray()
     np.testing.assert_allclose(H, H.T, atol=1e-12 * np.abs(H).max())
     eig_H = np.linalg.eigvalsh(0.5 * (H + H.T))
     eig_M = np.linalg.eigvalsh(0.5 * (M + M.T))
@@ -88,24 +91,26 @@ def test_newton_converges_in_a_few_iterations_near_equilibrium():
     x[:, 2] *= 0.96
     s = packing.spheres
     law = ContactLaw("hertz")
-    ref = S.solve_step(Spheres(x, s.radius, s.E, s.nu), walls, law, tol=1e-12)
+    ref = solve_step(Spheres(x, s.radius, s.E, s.nu), walls, law, tol=1e-12)
     assert ref.converged
     # perturb the equilibrium and let the trust-region Newton method alone bring it back
     rng = np.random.default_rng(1)
     start = ref.position + 1e-3 * float(s.radius.min()) * rng.normal(size=ref.position.shape)
-    system = S._System(Spheres(start, s.radius, s.E, s.nu), walls, law, 0.5 * s.radius.min())
+    system = _System(Spheres(start, s.radius, s.E, s.nu), walls, law, 0.5 * s.radius.min())
     residuals = []
     for max_iter in range(0, 11):
-        *_, res, iterations, _ = S._minimise_energy(
+        *_, res, iterations, _ = _minimise_energy(
             system,
             start.copy(),
             system.contacts(start.copy()),
             LinearSolver(),
-            tol=1e-8,
-            max_iter=max_iter,
-            longest_move=0.25 * s.radius.min(),
-            R_min=float(s.radius.min()),
-            regularisation=1e-9,
+            StepControl(
+                tol=1e-8,
+                max_iter=max_iter,
+                longest_move=0.25 * s.radius.min(),
+                R_min=float(s.radius.min()),
+                regularisation=1e-9,
+            ),
         )
         residuals.append(res)
         if res <= 1e-8:
@@ -124,8 +129,8 @@ def test_multigrid_preconditioner_is_the_same_in_every_run():
     s = packing.spheres
     x = s.position * np.array([1.0, 1.0, 0.97])
     walls = die_walls(packing.die_radius, 0.97 * packing.height)
-    system = S._System(Spheres(x, s.radius, s.E, s.nu), walls, ContactLaw(), 0.5 * s.radius.min())
-    J = system.evaluate(x, None, system.contacts(x), True, "psd")["J"]
+    system = _System(Spheres(x, s.radius, s.E, s.nu), walls, ContactLaw(), 0.5 * s.radius.min())
+    J = system.evaluate(x, None, system.contacts(x), jacobian=True, geometric="psd").J
     M = (-J + sp.identity(J.shape[0])).tocsr()
     b = np.random.default_rng(2).normal(size=M.shape[0])
     applied = []
@@ -159,48 +164,47 @@ def test_newton_converges_from_steps_below_the_round_off_of_the_energy():
     s = packing.spheres
     x = s.position * np.array([1.0, 1.0, 0.96])
     law = ContactLaw("hertz")
-    ref = S.solve_step(Spheres(x, s.radius, s.E, s.nu), walls, law, tol=1e-12)
+    ref = solve_step(Spheres(x, s.radius, s.E, s.nu), walls, law, tol=1e-12)
     R_min = float(s.radius.min())
     start = ref.position + 1e-9 * R_min * np.random.default_rng(1).normal(size=x.shape)
-    system = S._System(Spheres(start, s.radius, s.E, s.nu), walls, law, 0.5 * R_min)
+    system = _System(Spheres(start, s.radius, s.E, s.nu), walls, law, 0.5 * R_min)
     contacts = system.contacts(start.copy())
-    out = system.evaluate(start.copy(), None, contacts, False, energy=True)
-    assert S.relative_residual(out["r"], None, out["P"]) > 1e-7
-    *_, res, iterations, _ = S._minimise_energy(
+    out = system.evaluate(start.copy(), None, contacts, energy=True)
+    assert relative_residual(out.r, None, out.P) > 1e-7
+    *_, res, iterations, _ = _minimise_energy(
         system,
         start.copy(),
         contacts,
         _StalePreconditioner(),
-        tol=1e-11,
-        max_iter=200,
-        longest_move=0.25 * R_min,
-        R_min=R_min,
-        regularisation=1e-9,
+        StepControl(
+            tol=1e-11, max_iter=200, longest_move=0.25 * R_min, R_min=R_min, regularisation=1e-9
+        ),
     )
     assert res <= 1e-11
     assert iterations < 100
 
 
 def test_newton_stalled_after_fire_hands_back_to_fire_and_the_step_converges(monkeypatch):
-    """A Newton polish that does not halve its residual in NEWTON_PATIENCE iterations (here:
+    """A Newton polish that does not halve its residual in ``newton_patience`` iterations (here:
     a useless preconditioner, at N = 10,000 a saddle) returns to FIRE at a tighter tolerance."""
     packing = random_packing(40, seed=0)
     walls = die_walls(packing.die_radius, 0.96 * packing.height)
     s = packing.spheres
     start = Spheres(s.position * np.array([1.0, 1.0, 0.96]), s.radius, s.E, s.nu)
     tolerances = []
-    fire = S._fire_predictor
+    fire = hertz_module._fire_predictor
+    fire_tol_default = SolverOptions().fire_tol
 
-    def counted(*args, fire_tol=S.FIRE_TOL, **kwargs):
+    def counted(*args, fire_tol=None, **kwargs):
         tolerances.append(fire_tol)
         return fire(*args, fire_tol=fire_tol, **kwargs)
 
-    monkeypatch.setattr(S, "_fire_predictor", counted)
+    monkeypatch.setattr(hertz_module, "_fire_predictor", counted)
     law = ContactLaw("hertz")
-    result = S.solve_step(start, walls, law, tol=1e-9, linear_solver=_StalePreconditioner())
+    result = solve_step(start, walls, law, tol=1e-9, linear_solver=_StalePreconditioner())
     assert result.converged
-    assert tolerances[0] == S.FIRE_TOL
+    assert tolerances[0] == fire_tol_default
     assert len(tolerances) >= 2
     assert all(b <= a for a, b in zip(tolerances, tolerances[1:], strict=False))
-    assert tolerances[1] < S.FIRE_TOL
+    assert tolerances[1] < fire_tol_default
     assert tolerances[-1] >= 1e-9
