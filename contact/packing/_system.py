@@ -108,10 +108,10 @@ class Evaluation(NamedTuple):
         Contact radii of the law at ``gamma_eff``, mm.
     gamma_eff : (C,) ndarray
         :math:`\gamma + \gamma_\mathrm{NL}` (or the held shift), mm.
+    k : (C,) ndarray
+        Normal stiffness :math:`\mathrm{d}P_n/\mathrm{d}\gamma` at ``gamma_eff``, N/mm.
     J : sparse matrix or None
         :math:`\partial\mathbf{r}/\partial(\mathbf{x}, \mathbf{P})` (with ``jacobian``).
-    k : (C,) ndarray or None
-        Normal stiffness :math:`\mathrm{d}P_n/\mathrm{d}\gamma`, N/mm (with ``jacobian``).
     U : float or None
         Elastic energy of a conservative law, N mm (with ``energy``).
     """
@@ -121,8 +121,8 @@ class Evaluation(NamedTuple):
     P: NDArray
     a: NDArray
     gamma_eff: NDArray
+    k: NDArray
     J: sp.csc_matrix | None = None
-    k: NDArray | None = None
     U: float | None = None
 
 
@@ -286,6 +286,8 @@ class _System:
         return lookup(*self.shift, contacts.key)
 
     def contacts(self, x: NDArray) -> Contacts:
+        """Candidate contacts at centres ``x`` (the candidate pairs are kept until a particle
+        has moved half the margin from where they were found)."""
         moved = np.inf if self.anchor is None else np.max(np.abs(x - self.anchor), initial=0.0)
         if self.pairs is None or moved > 0.5 * self.margin:
             self.pairs = candidate_pairs(x, self.spheres.radius, self.margin)
@@ -360,7 +362,7 @@ class _System:
             J = None
             if jacobian:
                 J = sp.coo_matrix((blocks[2], (blocks[0], blocks[1])), shape=(N3, N3)).tocsc()
-            return Evaluation(r, None, Pn, a, gamma_eff, J, k, U)
+            return Evaluation(r, None, Pn, a, gamma_eff, k, J, U)
         C = len(contacts)
         if jacobian:
             gamma_nl, t, comp, slope = self.nonlocal_terms(contacts, P)
@@ -374,7 +376,7 @@ class _System:
         g = P - Pn
         r = np.concatenate([r_x, g])
         if not jacobian:
-            return Evaluation(r, g, P, a, gamma_eff, None, k)
+            return Evaluation(r, g, P, a, gamma_eff, k)
         rows, cols, vals = blocks
         # dr_x/dP: column c holds -s n at the rows of particle k
         rows_xp = (3 * ek[:, None] + np.arange(3)).ravel()
@@ -407,7 +409,7 @@ class _System:
             ),
             shape=(n_unknowns, n_unknowns),
         ).tocsc()
-        return Evaluation(r, g, P, a, gamma_eff, J, k)
+        return Evaluation(r, g, P, a, gamma_eff, k, J)
 
 
 def _carry_forces(previous: Contacts | None, P_previous: NDArray | None, contacts: Contacts):
