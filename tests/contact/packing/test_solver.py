@@ -15,6 +15,7 @@ from contact.packing import ContactLaw, SolverOptions, Spheres, solve_step
 from contact.packing import _coupled as coupled_module
 from contact.packing import _fire as K
 from contact.packing import _jamming as J
+from contact.packing import _march as march_module
 from contact.packing import _nonlocal as nonlocal_module
 from contact.packing import _predictor as F
 from contact.packing._contacts import (
@@ -504,7 +505,8 @@ def test_followed_shifts_step_towards_the_n_term_nonlocal_force(terms):
 
 def test_update_interval_halves_only_while_the_residual_stops_falling():
     """The interval of the followed shifts stays while the residual falls and halves, down to
-    FOLLOW_INTERVAL_MIN, for every FOLLOW_PATIENCE updates without a new low (an oscillation)."""
+    ``follow_interval_min``, for every ``follow_patience`` updates without a new low (an
+    oscillation)."""
     falling = F._UpdateInterval(OPTIONS)
     assert {falling.after(0.5**k) for k in range(500)} == {OPTIONS.follow_interval}
     stalled = F._UpdateInterval(OPTIONS)
@@ -534,3 +536,29 @@ def test_nonlocal_die_compaction_reaches_relative_density_0_9(seed):
     assert ds.relative_density.values[-1] == pytest.approx(0.9)
     assert np.all(ds.residual.values <= 1e-8)
     assert np.all(np.diff(ds.punch_pressure_MPa.values) > 0)
+
+
+def test_solver_options_are_frozen_and_reach_every_load_step(monkeypatch):
+    """die_compaction hands its SolverOptions to solve_step for every sub-step."""
+    options = SolverOptions(fire_tol=2e-6)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        options.fire_tol = 1e-6
+    seen = []
+    solve = march_module.solve_step
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs.get("options"))
+        return solve(*args, **kwargs)
+
+    monkeypatch.setattr(march_module, "solve_step", spy)
+    packing = random_packing(30, seed=3)
+    ds = die_compaction(
+        packing,
+        ContactLaw("hertz"),
+        target_density=0.62,
+        loading_steps=2,
+        unloading_steps=0,
+        options=options,
+    )
+    assert np.all(ds.residual.values <= 1e-8)
+    assert len(seen) >= 3 and all(o is options for o in seen)
