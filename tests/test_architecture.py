@@ -35,20 +35,6 @@ KERNEL_MODULES = frozenset(
 )
 PACKING_MAX_LINES = 600
 
-#: (check, file) pairs that fail on this branch in files other branches of issue 24 are
-#: fixing (contact/packing, the pipeline CLI and report). Empty this after the merge.
-BEING_FIXED = frozenset(
-    {
-        ("private_names", "contact/packing/_die.py"),
-        ("file_size", "contact/packing/_solver.py"),
-        ("file_size", "contact/packing/_jamming.py"),
-        ("measurements", "contact/packing/_contacts.py"),
-        ("measurements", "contact/packing/_die.py"),
-        ("measurements", "contact/packing/_jamming.py"),
-        ("measurements", "contact/packing/_solver.py"),
-    }
-)
-
 
 def _module_name(path: Path) -> str:
     parts = list(path.relative_to(ROOT).with_suffix("").parts)
@@ -69,17 +55,8 @@ def _relative(module: str) -> str:
     return SOURCES[module].relative_to(ROOT).as_posix()
 
 
-def _params(check: str, modules) -> list:
-    params = []
-    for module in modules:
-        path = _relative(module)
-        marks = (
-            [pytest.mark.xfail(reason="issue 24: being fixed on another branch", strict=False)]
-            if (check, path) in BEING_FIXED
-            else []
-        )
-        params.append(pytest.param(module, id=path, marks=marks))
-    return params
+def _params(modules) -> list:
+    return [pytest.param(module, id=_relative(module)) for module in modules]
 
 
 def _tree(module: str) -> ast.Module:
@@ -138,13 +115,13 @@ def _cycle_through(module: str) -> list[str] | None:
     return None
 
 
-@pytest.mark.parametrize("module", _params("cycles", SOURCES))
+@pytest.mark.parametrize("module", _params(SOURCES))
 def test_no_import_cycle(module):
     cycle = _cycle_through(module)
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
 
 
-@pytest.mark.parametrize("module", _params("private_names", SOURCES))
+@pytest.mark.parametrize("module", _params(SOURCES))
 def test_no_private_names_of_other_modules(module):
     offending = [
         f"line {line}: from {target} import {name}"
@@ -162,7 +139,7 @@ def test_no_private_names_of_other_modules(module):
 PACKING = [module for module in SOURCES if module.startswith("contact.packing")]
 
 
-@pytest.mark.parametrize("module", _params("file_size", PACKING))
+@pytest.mark.parametrize("module", _params(PACKING))
 def test_packing_modules_fit_on_a_few_screens(module):
     n_lines = len(SOURCES[module].read_text(encoding="utf-8").splitlines())
     assert n_lines <= PACKING_MAX_LINES, f"{_relative(module)}: {n_lines} lines"
@@ -196,7 +173,7 @@ def _prose(module: str):
             yield token.start[0], token.string
 
 
-@pytest.mark.parametrize("module", _params("measurements", SOURCES))
+@pytest.mark.parametrize("module", _params(SOURCES))
 def test_no_run_measurements_in_docstrings(module):
     found = [
         f"line {line}: {text.strip()}"
@@ -209,9 +186,3 @@ def test_no_run_measurements_in_docstrings(module):
 def test_the_checks_see_the_packages():
     assert {"pipeline.ct._kernels", "mechanics.calibration._calibrate"} <= set(SOURCES)
     assert KERNEL_MODULES <= set(SOURCES)
-    assert {check for check, _ in BEING_FIXED} <= {
-        "cycles",
-        "private_names",
-        "file_size",
-        "measurements",
-    }
