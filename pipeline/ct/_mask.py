@@ -10,10 +10,16 @@ from skimage.filters import threshold_otsu
 _COARSE_TARGET = 200
 _CLOSING_PX = 16
 """Closing radius in full-resolution pixels on the coarse grid (0.16 mm at 10 µm)."""
+_EDGE_WIDTH_PX = 4
+"""Half width of the band across the specimen edge (voxels): wider than the blur."""
+_EDGE_RING_PX = 16
+"""Width of the air and specimen rings beside the band that give their gray values."""
+_EDGE_BISECTIONS = 12
+"""Bisection steps of the mask level (about 0.03 gray levels on a step of 140)."""
 
 
 def air_threshold(planes: np.ndarray) -> float:
-    """Gray value separating air (and pores) from the specimen material.
+    r"""Gray value of the specimen edge: the level whose mask has the partial-volume area.
 
     Parameters
     ----------
@@ -23,17 +29,99 @@ def air_threshold(planes: np.ndarray) -> float:
     Returns
     -------
     float
-        Midway between the air peak and Otsu's threshold of the 3 × 3 box-filtered sample
-        slices. Otsu alone separates air *and pores* from the dense phases and would cut
-        the binder off the surface; halfway down to the air peak keeps the binder while
-        the box filter keeps noise out.
+        The level :math:`g_e` at which the masks of the sample
+        slices (:func:`plane_runs`) cover, in total, their partial-volume area
+        :math:`A_\mathrm{pv}` (:func:`partial_volume_area`).
+
+    Notes
+    -----
+    The blur conserves the mean gray value, so the voxels across the edge add up to the
+    specimen's area when each counts by its covered fraction, and the mask is unbiased
+    when it has that area (issue 22, item 2; ``docs/ct-accuracy.md``). A fixed level
+    such as the half maximum of the mean step is not: surface binder and pores lie
+    below it, and the shrink-wrap's closing fills some of what a level cuts. The
+    specimen is first found with a lower level, midway between the air peak and Otsu's
+    threshold of the 3 × 3 box-filtered slices (Otsu alone separates air *and pores*
+    from the dense phases), then :math:`g_e` is found by bisection between the local
+    air and edge gray values.
     """
     smoothed = np.stack([_box3_every_other(np.asarray(p), _scale(p)) for p in planes])
     otsu = float(threshold_otsu(smoothed))
     below = smoothed[smoothed < otsu]
     hist, edges = np.histogram(below, bins=64)
     air_peak = 0.5 * (edges[np.argmax(hist)] + edges[np.argmax(hist) + 1])
-    return 0.5 * (air_peak + otsu)
+    material = 0.5 * (air_peak + otsu)
+    samples = [np.asarray(p, dtype=np.float32) * np.float32(_scale(p)) for p in planes]
+    estimates = [partial_volume_area(p, material) for p in samples]
+    if any(e is None for e in estimates):
+        return material
+    target = sum(e[0] for e in estimates)
+    lo = min(e[1] for e in estimates)
+    hi = max(e[2] for e in estimates)
+    if not lo < hi:
+        return material
+    for _ in range(_EDGE_BISECTIONS):
+        level = 0.5 * (lo + hi)
+        area = sum(_mask_area(p, level) for p in samples)
+        lo, hi = (level, hi) if area > target else (lo, level)
+    return 0.5 * (lo + hi)
+
+
+def partial_volume_area(plane: np.ndarray, threshold: float):
+    r"""Specimen area of one slice with the edge voxels counted by their covered fraction.
+
+    Parameters
+    ----------
+    plane : (Y, X) float32 ndarray
+        Slice on the 8-bit scale.
+    threshold : float
+        A level that finds the specimen (the first, low mask level).
+
+    Returns
+    -------
+    (float, float, float) or None
+        :math:`A_\mathrm{pv}` in pixels, the local air gray value :math:`g_a` and the
+        edge gray value :math:`g_s`; ``None`` if the slice has no specimen.
+
+    Notes
+    -----
+    With :math:`B` the mask at ``threshold``, :math:`I` its erosion and :math:`D` its
+    dilation by :data:`_EDGE_WIDTH_PX` (wider than the blur),
+
+    .. math:: A_\mathrm{pv} = |I| + \sum_{D \setminus I} \frac{g - g_a}{g_s - g_a},
+
+    where :math:`g_a` is the mean gray value of a ring of air outside :math:`D` and
+    :math:`g_s` that of a ring of specimen (pores included) inside :math:`I`, both
+    :data:`_EDGE_RING_PX` wide, so that cupping of the interior does not enter.
+    """
+    counts, starts, stops = plane_runs(plane, _coarse(plane), 1.0, threshold)
+    body = _runs_to_mask(counts, starts, stops, plane.shape[1])
+    if not body.any():
+        return None
+    inner = ndimage.binary_erosion(body, iterations=_EDGE_WIDTH_PX)
+    outer = ndimage.binary_dilation(body, iterations=_EDGE_WIDTH_PX)
+    core = ndimage.binary_erosion(inner, iterations=_EDGE_RING_PX)
+    far = ndimage.binary_dilation(outer, iterations=_EDGE_RING_PX)
+    if not (inner & ~core).any() or not (far & ~outer).any():
+        return None
+    g_s = float(plane[inner & ~core].mean(dtype=np.float64))
+    g_a = float(plane[far & ~outer].mean(dtype=np.float64))
+    if not g_s > g_a:
+        return None
+    band = plane[outer & ~inner].astype(np.float64)
+    return float(inner.sum() + ((band - g_a) / (g_s - g_a)).sum()), g_a, g_s
+
+
+def _mask_area(plane: np.ndarray, level: float) -> int:
+    """Pixels of a slice's mask at ``level``."""
+    _, starts, stops = plane_runs(plane, _coarse(plane), 1.0, level)
+    return int((stops.astype(np.int64) - starts).sum())
+
+
+def _coarse(plane: np.ndarray):
+    """Block-mean grid of a slice on the 8-bit scale (``None`` when masked at full size)."""
+    b = coarse_factor(plane.shape)
+    return None if b == 1 else _block_mean(plane, b)
 
 
 def _scale(plane) -> float:
