@@ -22,6 +22,7 @@ from pipeline.ct._tessellation import (
     TessellationAccumulator,
     fit_axis,
     radial_tessellation,
+    rim_ring,
     ring_r_max,
     slice_centroids,
 )
@@ -54,6 +55,7 @@ __all__ = [
     "phase_targets",
     "radial_profiles",
     "radial_tessellation",
+    "rim_ring",
     "ring_r_max",
     "save_histogram_png",
     "save_profiles_png",

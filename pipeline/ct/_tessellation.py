@@ -152,6 +152,31 @@ def ring_r_max(radius_mm: float, ring_width_mm: float) -> float:
     return ring_width_mm * max(1, int(np.ceil(radius_mm / ring_width_mm - 1e-9)))
 
 
+def rim_ring(ring_coverage: np.ndarray) -> np.ndarray:
+    """Flag of the rim ring: the outermost ring that holds specimen voxels.
+
+    The specimen edge crosses the rim ring, so the ring holds the mask's boundary voxels,
+    whose labels are partial-volume mixtures of air and the surface material, and its
+    element volume is partly air. Its fractions are reported but flagged: statistics of
+    the interior (the accuracy scores' maximum ring error and trend,
+    ``docs/ct-accuracy.md``) leave it out and score it on its own.
+
+    Parameters
+    ----------
+    ring_coverage : (n_rings,) float ndarray
+        Specimen voxels (or coverage) per ring, any positive scale.
+
+    Returns
+    -------
+    (n_rings,) bool ndarray
+    """
+    rim = np.zeros(ring_coverage.shape, dtype=bool)
+    held = np.flatnonzero(np.asarray(ring_coverage) > 0)
+    if held.size:
+        rim[held[-1]] = True
+    return rim
+
+
 def radial_tessellation(
     labels,
     voxel_size_mm: float,
@@ -189,7 +214,8 @@ def radial_tessellation(
         ``volume_fraction(phase, disc, sector, ring)``, ``mean_volume_fraction`` and
         ``std_volume_fraction(phase, disc, ring)`` over sectors (sample standard deviation,
         ddof = 1), ``element_volume_mm3(ring)``, ``specimen_voxels(disc, sector, ring)``,
-        ``coverage(disc, sector, ring)`` and the ring edges ``ring_edge_mm``.
+        ``coverage(disc, sector, ring)``, the ring edges ``ring_edge_mm`` and the flag
+        ``rim(ring)`` of the ring that holds the specimen edge (:func:`rim_ring`).
 
     Notes
     -----
@@ -444,6 +470,11 @@ def _tessellation_dataset(
                 "ring",
                 0.5 * (edges[:-1] + edges[1:]),
                 {"units": "mm", "long_name": "ring mid radius"},
+            ),
+            "rim": (
+                "ring",
+                rim_ring(np.nansum(coverage, axis=(0, 1))),
+                {"long_name": "rim ring: the outermost ring with specimen voxels"},
             ),
             "sector_start_deg": (
                 "sector",

@@ -1,0 +1,61 @@
+"""Specimen mask edge: the partial-volume area and the level that matches it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from pipeline.ct import air_threshold, score_phantom, slice_mask
+from pipeline.ct._mask import partial_volume_area
+from pipeline.synthetic.phantom import PhantomSpec
+
+AIR, MATERIAL = 8.0, 150.0
+
+
+def _blurred_disc(radius: float, sigma: float, n: int = 96, noise: float = 0.0, seed: int = 0):
+    """(Y, X) float32 slice of a uniform disc, supersampled 4 × for its exact area."""
+    f = 4
+    c = (n * f - 1) / 2
+    y, x = np.mgrid[: n * f, : n * f]
+    fine = np.where(np.hypot(y - c, x - c) <= radius * f, MATERIAL, AIR)
+    plane = fine.reshape(n, f, n, f).mean(axis=(1, 3))
+    plane = ndimage.gaussian_filter(plane, sigma)
+    plane += np.random.default_rng(seed).normal(0.0, noise, plane.shape)
+    return plane.astype(np.float32), np.pi * radius**2
+
+
+@pytest.mark.parametrize("radius", [20.0, 30.5])
+@pytest.mark.parametrize("sigma", [0.5, 1.0])
+def test_partial_volume_area_of_a_blurred_disc(radius, sigma):
+    plane, area = _blurred_disc(radius, sigma)
+    a_pv, g_a, g_s = partial_volume_area(plane, 0.5 * (AIR + MATERIAL) - 30.0)
+    assert g_a == pytest.approx(AIR, abs=0.05)
+    assert g_s == pytest.approx(MATERIAL, abs=0.05)
+    assert a_pv == pytest.approx(area, rel=2e-3)
+
+
+@pytest.mark.parametrize("sigma", [0.5, 1.0])
+def test_edge_level_of_a_uniform_step_is_its_half_maximum(sigma):
+    # A symmetric blur crosses half the step height at the true edge, so on a uniform
+    # specimen the level with the partial-volume area is the half maximum (up to the
+    # small shift of a curved edge and the pixel sampling).
+    planes = np.stack([_blurred_disc(30.5, sigma, noise=3.0, seed=s)[0] for s in range(3)])
+    level = air_threshold(planes)
+    assert level == pytest.approx(0.5 * (AIR + MATERIAL), abs=4.0)
+    area = np.mean([slice_mask(p, level).sum() for p in planes])
+    assert area == pytest.approx(np.pi * 30.5**2, rel=3e-3)
+
+
+def test_mask_volume_of_a_phantom():
+    # 10 µm voxels, blur σ 0.7 voxel, noise σ 10; the truth is the phantom's cylinder.
+    spec = PhantomSpec(shape=(12, 160, 160), diameter_mm=1.4, sucrose_size_um=(60.0, 150.0))
+    acc = score_phantom(spec, n_discs=1, n_sectors=4, ring_width_mm=0.25)
+    assert abs(acc.volume_error_pct) < 0.5
+
+
+def test_rim_ring_is_the_outermost_ring_with_specimen():
+    from pipeline.ct import rim_ring
+
+    assert rim_ring(np.array([5.0, 9.0, 3.0, 0.0, 0.0])).tolist() == [0, 0, 1, 0, 0]
+    assert not rim_ring(np.zeros(3)).any()
