@@ -10,6 +10,8 @@ from skimage.filters import threshold_otsu
 _COARSE_TARGET = 200
 _CLOSING_PX = 16
 """Closing radius in full-resolution pixels on the coarse grid (0.16 mm at 10 µm)."""
+_EDGE_SAMPLE_PIXELS = 30_000_000
+"""Pixels of the sample slices the level is matched on (4 slices of 2570², all of small ones)."""
 _EDGE_WIDTH_PX = 4
 """Half width of the band across the specimen edge (voxels): wider than the blur."""
 _EDGE_RING_PX = 16
@@ -29,9 +31,10 @@ def air_threshold(planes: np.ndarray) -> float:
     Returns
     -------
     float
-        The level :math:`g_e` at which the masks of the sample
-        slices (:func:`plane_runs`) cover, in total, their partial-volume area
-        :math:`A_\mathrm{pv}` (:func:`partial_volume_area`).
+        The level :math:`g_e` at which the masks (:func:`plane_runs`) of the sample
+        slices that hold the specimen (evenly chosen, up to :data:`_EDGE_SAMPLE_PIXELS`
+        pixels in all) cover, in total, their partial-volume area :math:`A_\mathrm{pv}`
+        (:func:`partial_volume_area`).
 
     Notes
     -----
@@ -51,10 +54,17 @@ def air_threshold(planes: np.ndarray) -> float:
     hist, edges = np.histogram(below, bins=64)
     air_peak = 0.5 * (edges[np.argmax(hist)] + edges[np.argmax(hist) + 1])
     material = 0.5 * (air_peak + otsu)
-    samples = [np.asarray(p, dtype=np.float32) * np.float32(_scale(p)) for p in planes]
-    estimates = [partial_volume_area(p, material) for p in samples]
-    if any(e is None for e in estimates):
+    n = max(1, min(len(planes), _EDGE_SAMPLE_PIXELS // max(1, planes[0].size)))
+    picks = np.unique(np.linspace(0, len(planes) - 1, n).round().astype(int))
+    samples = [
+        np.asarray(planes[k], dtype=np.float32) * np.float32(_scale(planes[k])) for k in picks
+    ]
+    found = [(p, partial_volume_area(p, material)) for p in samples]
+    samples = [p for p, e in found if e is not None]
+    estimates = [e for _, e in found if e is not None]
+    if not estimates:
         return material
+    grids = [_coarse(p) for p in samples]
     target = sum(e[0] for e in estimates)
     lo = min(e[1] for e in estimates)
     hi = max(e[2] for e in estimates)
@@ -62,7 +72,7 @@ def air_threshold(planes: np.ndarray) -> float:
         return material
     for _ in range(_EDGE_BISECTIONS):
         level = 0.5 * (lo + hi)
-        area = sum(_mask_area(p, level) for p in samples)
+        area = sum(_mask_area(p, c, level) for p, c in zip(samples, grids, strict=True))
         lo, hi = (level, hi) if area > target else (lo, level)
     return 0.5 * (lo + hi)
 
@@ -112,9 +122,9 @@ def partial_volume_area(plane: np.ndarray, threshold: float):
     return float(inner.sum() + ((band - g_a) / (g_s - g_a)).sum()), g_a, g_s
 
 
-def _mask_area(plane: np.ndarray, level: float) -> int:
-    """Pixels of a slice's mask at ``level``."""
-    _, starts, stops = plane_runs(plane, _coarse(plane), 1.0, level)
+def _mask_area(plane: np.ndarray, coarse, level: float) -> int:
+    """Pixels of a slice's mask at ``level`` (``coarse``: its block-mean grid or ``None``)."""
+    _, starts, stops = plane_runs(plane, coarse, 1.0, level)
     return int((stops.astype(np.int64) - starts).sum())
 
 
