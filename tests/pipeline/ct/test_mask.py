@@ -49,9 +49,12 @@ def test_edge_level_of_a_uniform_step_is_its_half_maximum(sigma):
 
 def test_mask_volume_of_a_phantom():
     # 10 µm voxels, blur σ 0.7 voxel, noise σ 10; the truth is the phantom's cylinder.
+    # The midway air/Otsu level made this mask +1.7 % too large. The partial-volume edge
+    # gives −0.20 %: the phantom's surface layer is darker than the ring that gives g_s
+    # (docs/ct-accuracy.md), so the 0.1 % is not reached yet.
     spec = PhantomSpec(shape=(12, 160, 160), diameter_mm=1.4, sucrose_size_um=(60.0, 150.0))
     acc = score_phantom(spec, n_discs=1, n_sectors=4, ring_width_mm=0.25)
-    assert abs(acc.volume_error_pct) < 0.5
+    assert abs(acc.volume_error_pct) < 0.3, acc.volume_error_pct
 
 
 def test_rim_ring_is_the_outermost_ring_with_specimen():
