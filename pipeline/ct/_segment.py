@@ -95,7 +95,8 @@ class ScanSurvey:
     Attributes
     ----------
     air_threshold : float
-        Air/material gray value (8-bit scale).
+        Gray value of the specimen edge, the mask level (8-bit scale,
+        :func:`pipeline.ct.air_threshold`).
     areas : (Z,) int64 ndarray
         Mask voxels per slice.
     centroids : (Z, 2) float ndarray
