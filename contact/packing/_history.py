@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from contact import ContactError, ContactHistory, PlasticContactLaw, equivalent_pair
 
 from ._contacts import Contacts
+from ._fire_plastic import loading_table
 from ._model import ContactLaw, Spheres
 
 __all__ = ["EITHER", "ELASTIC_BRANCH", "LOADING", "BranchLaw", "ContactHistories"]
@@ -66,6 +67,9 @@ class ContactHistories:
     loading : (K,) bool ndarray
         Whether the contact was on its loading law at the end of the last accepted step (the
         first guess of its branch in the next one).
+    fire_table : (n, 2) ndarray
+        The unit loading law tabulated for the FIRE predictor
+        (:func:`._fire_plastic.loading_table`).
     """
 
     def __init__(self, law: ContactLaw, spheres: Spheres):
@@ -77,6 +81,7 @@ class ContactHistories:
             law.kind, float(spheres.E[0]), float(spheres.nu[0]), law.sigma_y, 1.0, law.loading
         )
         self.radius = spheres.radius
+        self.fire_table = loading_table(self.law)
         self.keys = np.zeros(0, np.int64)
         self.history = ContactHistory.empty(0)
         self.R_pair = np.zeros(0)
@@ -114,7 +119,7 @@ class ContactHistories:
         new = response.history
         grew = new.delta_max > history.delta_max
         out = ContactHistories.__new__(ContactHistories)
-        out.law, out.radius = self.law, self.radius
+        out.law, out.radius, out.fire_table = self.law, self.radius, self.fire_table
         # contacts that reached new maxima are on their loading law; keep the others' records
         keep = np.ones(self.keys.size, bool)
         keep[index[index >= 0]] = False
@@ -136,6 +141,28 @@ class ContactHistories:
         out.factor = join(self.factor, f)
         out.loading = join(self.loading, grew)
         return out, response.state
+
+    def approach_at(self, x: NDArray, die_radius: float, height: float) -> NDArray:
+        """Approach of every stored contact at centres ``x`` ((N, 3), mm) in a die, mm, in the
+        pair's variables (``factor`` times the contact's); the walls are those of
+        :func:`._die.die_walls` with the top punch at ``height``."""
+        i = self.keys >> 32
+        other = (self.keys & ((1 << 32) - 1)) - (1 << 31)
+        R = self.radius
+        j = np.maximum(other, 0)
+        gap = R[i] + R[j] - np.linalg.norm(x[j] - x[i], axis=1)
+        wall = -1 - other
+        z, r = x[i, 2], np.hypot(x[i, 0], x[i, 1])
+        gap = np.where(wall == 0, R[i] - z, gap)
+        gap = np.where(wall == 1, z + R[i] - height, gap)
+        gap = np.where(wall == 2, R[i] + r - die_radius, gap)
+        return self.factor * gap
+
+    @property
+    def recovery(self) -> NDArray:
+        r"""Elastic recovery :math:`h_e = \gamma_\mathrm{max} - \gamma_p` of every stored
+        history, mm (pair variables; :class:`contact.PlasticContactLaw`)."""
+        return self.law._recovery(self.history)
 
     def plastic_work(self) -> float:
         """Plastic work dissipated by all contacts so far, N mm (what the law gives: near the

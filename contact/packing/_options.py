@@ -76,6 +76,9 @@ class SolverOptions:
         the FIRE predictor (its forces are Hertz's) Newton also does the rearrangements.
     active_set_passes : int
         Active-set passes at most of a load step of a plastic law (:mod:`._plastic`).
+    plastic_fire : bool
+        Relax a plastic load step in a die by FIRE on the branch forces before the Newton
+        iterations (:mod:`._fire_plastic`); without it Newton does the rearrangements.
     """
 
     fire_tol: float = 1e-6
@@ -98,6 +101,7 @@ class SolverOptions:
     stagnation: int = 20
     plastic_max_iter: int = 500
     active_set_passes: int = 8
+    plastic_fire: bool = True
 
 
 @dataclass(frozen=True)

@@ -40,8 +40,11 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ._fire_plastic import relax_branches
 from ._history import EITHER, ELASTIC_BRANCH, LOADING, BranchLaw, ContactHistories
 from ._model import ContactLaw, Spheres
+from ._options import SolverOptions
+from ._predictor import _die_geometry
 from ._solver import solve_step
 from ._system import StepResult
 
@@ -110,8 +113,23 @@ class PlasticSteps:
         histories = self.histories
         loading = histories.loading & (not self.elastic_start)
         keys, branch = histories.keys, np.where(loading, LOADING, ELASTIC_BRANCH)
+        start, fire_steps = spheres, 0
+        geometry = _die_geometry(walls)
+        options = kwargs.get("options", SolverOptions())
+        if geometry is not None and options.plastic_fire:
+            # FIRE on the branch forces finds the rearrangements; its state sets the branches
+            y, fire_steps, _ = relax_branches(
+                spheres.position,
+                spheres.radius,
+                *geometry,
+                histories,
+                rel_tol=options.fire_tol,
+                max_steps=options.fire_steps,
+            )
+            start = Spheres(y, spheres.radius, spheres.E, spheres.nu)
+            above = histories.approach_at(y, *geometry) >= histories.history.delta_max
+            branch = np.where(above, LOADING, ELASTIC_BRANCH)
         switched = np.zeros(keys.size, np.int64)
-        start = spheres
         result, passes = None, 0
         while passes < self.max_passes:
             passes += 1
@@ -144,6 +162,7 @@ class PlasticSteps:
         result.elastic_energy = histories.elastic_energy(result.contacts)
         result.plastic_work = new.plastic_work()
         result.passes, result.conflicts = passes, conflicts
+        result.fire_steps = fire_steps
         return result
 
     def accept(self, result: StepResult, t_old: float, t_new: float) -> None:

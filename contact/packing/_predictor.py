@@ -88,9 +88,9 @@ def fire_predictor(
     follow_tol = options.follow_tol[0] if follow_tol is None else follow_tol
     s = system.spheres
     geometry = _die_geometry(system.walls)
-    # the compiled FIRE forces are Hertz's; a plastic law's virgin contacts in its elastic
-    # regime are Hertz's up to a common factor, which leaves the equilibrium unchanged
-    plastic = system.plastic is not None and not system.plastic.virgin
+    # the compiled FIRE forces are Hertz's; a plastic law's steps have their own FIRE on the
+    # branch forces (:mod:`._fire_plastic`, run by :class:`._plastic.PlasticSteps`)
+    plastic = system.plastic is not None
     if geometry is None or plastic or np.ptp(s.E) != 0.0 or np.ptp(s.nu) != 0.0:
         return x, contacts
     if tol >= options.fire_tol:
