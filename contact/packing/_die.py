@@ -391,7 +391,11 @@ def _plastic_compaction(
     and histories of :class:`._plastic.PlasticSteps`); see :func:`die_compaction`."""
     H0 = packing.height
     steps = PlasticSteps(
-        law, packing.spheres, lambda res: _wall_force(res, 1), options.active_set_passes
+        law,
+        packing.spheres,
+        lambda res: _wall_force(res, 1),
+        options.active_set_passes,
+        walls_at=walls_at,
     )
     solver_options = {"options": options, "max_iter": options.plastic_max_iter}
     run = {"tol": tol, "predictor": predictor, "solver_options": solver_options}

@@ -26,12 +26,16 @@ from numpy.typing import NDArray
 from contact import PlasticContactLaw
 
 from ._contacts import candidate_pairs, contact_key
-from ._fire import STEP_CAP, _drift, _kick, _largest_move, _norms
+from ._fire import _NO_FUSION, _PAIR_BLOCKS, STEP_CAP, _drift, _kick, _largest_move, _norms
 
 __all__: list[str] = []
 
 TABLE_NODES = 4097
 """Nodes of the table of the unit loading law in :math:`s = (\\gamma/R)^{1/2}` on [0, √2]."""
+
+SERIAL_BELOW = 2000
+"""Packings of fewer particles relax on one thread: the barriers of the five parallel loops
+of a FIRE step cost more than they save there (and far more on a loaded machine)."""
 
 #: history columns of a contact for the kernels: factor, pair radius, gamma_max, P_max, h_e
 _COLUMNS = 5
@@ -78,112 +82,204 @@ def _unit_law(x, table):
 
 @numba.njit(cache=True)
 def _branch_force(xi, c, table):
-    """Force (N) and stiffness dP/dξ (N/mm) of a contact at approach ``xi`` (its own
+    """Force (N), stiffness dP/dξ (N/mm) and loaded approach (mm: beyond the residual
+    approach, in the contact's variables) of a contact at approach ``xi`` (its own
     variables) with history columns ``c`` (:data:`_COLUMNS`)."""
     f, R, g_max, P_max, h_e = c[0], c[1], c[2], c[3], c[4]
     g = f * xi
     if g <= 0.0:
-        return 0.0, 0.0
+        return 0.0, 0.0, 0.0
     if g_max > 0.0 and g < g_max:
         y = (g - g_max + h_e) / h_e
         if y <= 0.0:
-            return 0.0, 0.0
+            return 0.0, 0.0, 0.0
         root = np.sqrt(y)
-        return P_max * y * root, f * 1.5 * P_max * root / h_e
+        return P_max * y * root, f * 1.5 * P_max * root / h_e, y * h_e / f
     P1, k1 = _unit_law(g / R, table)
-    return R * R * P1, f * R * k1
+    return R * R * P1, f * R * k1, (g - g_max + h_e) / f
 
 
 @numba.njit(cache=True)
-def _forces(x, height, die_radius, i, j, hp, hw, table, F, k_sum):
-    """Branch forces into ``F``, each particle's summed contact stiffness into ``k_sum``;
-    returns (mean force of the loaded contacts, loaded contacts)."""
-    N = x.shape[0]
-    F[:] = 0.0
-    k_sum[:] = 0.0
-    total, count = 0.0, 0
-    for m in range(i.shape[0]):
+def _pair_block(x, i, j, hp, table, lo, hi, L, K, stats):
+    """Branch forces of candidate pairs ``lo`` … ``hi − 1`` into ``L`` and their stiffness
+    into ``K`` (both zeroed first); total force, count and largest loaded approach into
+    ``stats``."""
+    L[:] = 0.0
+    K[:] = 0.0
+    total, count, worst = 0.0, 0.0, 0.0
+    for m in range(lo, hi):
         a, b = i[m], j[m]
         d0 = x[b, 0] - x[a, 0]
         d1 = x[b, 1] - x[a, 1]
         d2 = x[b, 2] - x[a, 2]
         dist = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        P, k = _branch_force(hp[m, 0] - dist, hp[m, 1:], table)
-        if P <= 0.0 or dist == 0.0:
+        if dist == 0.0:
             continue
+        P, k, e = _branch_force(hp[m, 0] - dist, hp[m, 1:], table)
+        if P <= 0.0:
+            continue
+        worst = max(worst, e)
         total += P
-        count += 1
+        count += 1.0
         s = P / dist
-        F[a, 0] -= s * d0
-        F[a, 1] -= s * d1
-        F[a, 2] -= s * d2
-        F[b, 0] += s * d0
-        F[b, 1] += s * d1
-        F[b, 2] += s * d2
-        k_sum[a] += k + s
-        k_sum[b] += k + s
-    for a in range(N):
-        r = np.hypot(x[a, 0], x[a, 1])
-        # bottom punch (z = 0), top punch (z = height), die wall: the walls of die_walls
-        R_a = hw[a, 0, 0]
-        gaps = (R_a - x[a, 2], x[a, 2] + R_a - height, R_a + r - die_radius)
-        for w in range(3):
-            P, k = _branch_force(gaps[w], hw[a, w, 1:], table)
-            if P <= 0.0:
-                continue
-            total += P
-            count += 1
-            k_sum[a] += k
-            if w == 0:
-                F[a, 2] += P
-            elif w == 1:
-                F[a, 2] -= P
-            elif r > 0.0:
-                F[a, 0] -= P * x[a, 0] / r
-                F[a, 1] -= P * x[a, 1] / r
-    return (total / count if count > 0 else 0.0), count
+        L[a, 0] -= s * d0
+        L[a, 1] -= s * d1
+        L[a, 2] -= s * d2
+        L[b, 0] += s * d0
+        L[b, 1] += s * d1
+        L[b, 2] += s * d2
+        K[a] += k + s
+        K[b] += k + s
+    stats[0], stats[1], stats[2] = total, count, worst
 
 
 @numba.njit(cache=True)
+def _particle_block(x, height, die_radius, hw, table, lo, hi, L, K, F, k_sum, stats):
+    """Sum the pair blocks of particles ``lo`` … ``hi − 1`` in block order and add their wall
+    forces (bottom punch at z = 0, top punch at ``height``, die: :func:`._die.die_walls`)."""
+    total, count, worst = 0.0, 0.0, 0.0
+    for a in range(lo, hi):
+        f0, f1, f2, ks = 0.0, 0.0, 0.0, 0.0
+        for t in range(L.shape[0]):
+            f0 += L[t, a, 0]
+            f1 += L[t, a, 1]
+            f2 += L[t, a, 2]
+            ks += K[t, a]
+        r = np.hypot(x[a, 0], x[a, 1])
+        R_a = hw[a, 0, 0]
+        for w in range(3):
+            if w == 0:
+                gap = R_a - x[a, 2]
+            elif w == 1:
+                gap = x[a, 2] + R_a - height
+            else:
+                gap = R_a + r - die_radius
+            P, k, e = _branch_force(gap, hw[a, w, 1:], table)
+            if P <= 0.0:
+                continue
+            worst = max(worst, e)
+            total += P
+            count += 1.0
+            ks += k
+            if w == 0:
+                f2 += P
+            elif w == 1:
+                f2 -= P
+            elif r > 0.0:
+                f0 -= P * x[a, 0] / r
+                f1 -= P * x[a, 1] / r
+        F[a, 0], F[a, 1], F[a, 2] = f0, f1, f2
+        k_sum[a] = ks
+    stats[0], stats[1], stats[2] = total, count, worst
+
+
+@numba.njit(cache=True)
+def _block_totals(stats, sums):
+    """Mean force, count and largest loaded approach of the force blocks; largest |F| and the
+    sums of F·v, v·v, F·F of the norm blocks (in block order)."""
+    total, count, worst = 0.0, 0.0, 0.0
+    for b in range(stats.shape[0]):
+        total += stats[b, 0]
+        count += stats[b, 1]
+        worst = max(worst, stats[b, 2])
+    f_max, power, vv, ff = 0.0, 0.0, 0.0, 0.0
+    for b in range(sums.shape[0]):
+        f_max = max(f_max, sums[b, 0])
+        power += sums[b, 1]
+        vv += sums[b, 2]
+        ff += sums[b, 3]
+    mean = total / count if count > 0.0 else 0.0
+    return mean, count, worst, f_max, power, vv, ff
+
+
+@numba.njit(cache=True, parallel=_NO_FUSION)
 def fire_branch_relax(
-    x, v, state, height, die_radius, i, j, hp, hw, table, rel_tol, max_move, max_steps
+    x,
+    v,
+    state,
+    height,
+    die_radius,
+    i,
+    j,
+    hp,
+    hw,
+    table,
+    rel_tol,
+    zero,
+    max_move,
+    max_steps,
+    patience,
 ):
     """FIRE on the branch forces in place, as :func:`._fire.fire_relax` (its time step from
     the Gershgorin bound of the stiffness, unit masses, the move of a step capped at
-    :data:`._fire.STEP_CAP` of the smallest pair radius).
+    :data:`._fire.STEP_CAP` of the smallest radius; forces summed in blocks of a fixed
+    order, the same to the last bit whatever the number of threads).
 
     ``hp`` (M, 6) holds, per candidate pair, :math:`R_i + R_j` and the history columns
     (factor, pair radius, γ_max, P_max, h_e); ``hw`` (N, 3, 6) the particle's radius and the
     columns of its contacts with the bottom punch, the top punch and the die
-    (:func:`relax_branches`).  Stops once the
-    largest force component is below ``rel_tol`` times the mean force of the loaded contacts,
-    when no contact carries load, after ``max_steps``, or before a particle could move
-    farther than ``max_move`` (the Verlet list would be stale).  ``state`` = (dt, α, steps
-    since the last uphill step, dt bound, steps done) carries the minimisation across calls.
+    (:func:`relax_branches`).  Stops once the largest force component is below ``rel_tol``
+    times the mean force of the loaded contacts, when no contact carries load or none is
+    loaded beyond ``zero`` (mm, its approach past the residual one: the walls leave the
+    packing unloaded), after ``max_steps``, once ``patience`` steps have not halved the best
+    relative force residual (a creeping relaxation, e.g. of a just-jammed packing whose tiny
+    forces Newton balances at once), or before a particle could move farther than
+    ``max_move`` (the Verlet list would be stale).  ``state`` = (dt, α, steps since the last
+    uphill step, dt bound, steps done, smallest radius, best relative residual, steps at it)
+    carries the minimisation across calls.
 
     Returns (steps, converged).
     """
     N = x.shape[0]
+    M = i.shape[0]
+    n = _PAIR_BLOCKS
     F = np.zeros((N, 3))
     k_sum = np.zeros(N)
-    sums = np.zeros(4)
+    L = np.empty((n, N, 3))
+    K = np.empty((n, N))
+    stats = np.zeros((2 * n, 3))
+    sums = np.zeros((n, 4))
+    n = L.shape[0]
     x0 = x.copy()
     travel = 0.0
     cap = STEP_CAP * state[5]
     dt, alpha, n_pos, dt_max, done = state[0], state[1], int(state[2]), state[3], int(state[4])
     for step in range(max_steps):
-        mean_f, count = _forces(x, height, die_radius, i, j, hp, hw, table, F, k_sum)
+        for b in numba.prange(n):
+            _pair_block(x, i, j, hp, table, b * M // n, (b + 1) * M // n, L[b], K[b], stats[b])
+        for b in numba.prange(n):
+            _particle_block(
+                x,
+                height,
+                die_radius,
+                hw,
+                table,
+                b * N // n,
+                (b + 1) * N // n,
+                L,
+                K,
+                F,
+                k_sum,
+                stats[n + b],
+            )
         if (done + step) % 64 == 0:
             bound = 2.0 * np.max(k_sum)
             if bound > 0.0:
                 dt_max = 1.0 / np.sqrt(bound)
                 dt = min(dt, dt_max) if dt > 0.0 else dt_max
-        _norms(F, v, 0, N, sums)
-        f_max, power, vv, ff = sums[0], sums[1], sums[2], sums[3]
-        if count == 0 or f_max <= rel_tol * mean_f:
+        for b in numba.prange(n):
+            _norms(F, v, b * N // n, (b + 1) * N // n, sums[b])
+        mean_f, count, worst, f_max, power, vv, ff = _block_totals(stats, sums)
+        if count == 0.0 or f_max <= rel_tol * mean_f or worst < zero:
             state[0], state[1], state[2], state[3] = dt, alpha, n_pos, dt_max
             state[4] = done + step
             return step, True
+        if f_max < 0.5 * state[6] * mean_f:
+            state[6], state[7] = f_max / mean_f, done + step
+        elif done + step - state[7] >= patience:
+            state[0], state[1], state[2], state[3] = dt, alpha, n_pos, dt_max
+            state[4] = done + step
+            return step, False
         keep, mix = 0.0, 0.0
         if power > 0.0:
             keep = 1.0 - alpha
@@ -196,9 +292,12 @@ def fire_branch_relax(
             dt *= 0.5
             alpha = 0.1
             n_pos = 0
-        fastest = np.sqrt(_kick(F, v, keep, mix + dt, 0, N))
+        for b in numba.prange(n):
+            sums[b, 0] = _kick(F, v, keep, mix + dt, b * N // n, (b + 1) * N // n)
+        fastest = np.sqrt(np.max(sums[:, 0]))
         scale = cap / (dt * fastest) if dt * fastest > cap else 1.0
-        _drift(x, v, scale, dt, 0, N)
+        for b in numba.prange(n):
+            _drift(x, v, scale, dt, b * N // n, (b + 1) * N // n)
         travel += scale * dt * fastest
         if travel > max_move - cap:
             travel = _largest_move(x, x0)
@@ -219,6 +318,8 @@ def relax_branches(
     *,
     rel_tol: float,
     max_steps: int,
+    zero: float = 0.0,
+    patience: int = 5000,
 ) -> tuple[NDArray, int, bool]:
     """Relax a plastic load step in a die by FIRE on the branch forces of ``histories``.
 
@@ -236,6 +337,11 @@ def relax_branches(
         Largest force component relative to the mean contact force at which FIRE stops.
     max_steps : int
         FIRE steps in all.
+    zero : float
+        Also stop once no contact is loaded beyond this approach past its residual one, mm
+        (the walls leave the packing without load; Newton finds the zero-force state).
+    patience : int
+        Also stop once this many FIRE steps have not halved the best relative residual.
 
     Returns
     -------
@@ -248,31 +354,37 @@ def relax_branches(
     skin = float(radius.min())
     x = np.array(x, dtype=float)
     v = np.zeros_like(x)
-    R_pair_min = skin
-    state = np.array([0.0, 0.1, 0.0, 0.0, 0.0, R_pair_min])
+    state = np.array([0.0, 0.1, 0.0, 0.0, 0.0, skin, np.inf, 0.0])
     walls = _wall_columns(radius, histories)
     done, converged = 0, False
-    while done < max_steps:
-        i, j = candidate_pairs(x, radius, skin)
-        hp = _pair_columns(i, j, radius, histories)
-        steps, converged = fire_branch_relax(
-            x,
-            v,
-            state,
-            height,
-            die_radius,
-            i,
-            j,
-            hp,
-            walls,
-            table,
-            rel_tol,
-            0.5 * skin,
-            max_steps - done,
-        )
-        done += steps + 1
-        if converged:
-            break
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1 if x.shape[0] < SERIAL_BELOW else threads)
+    try:
+        while done < max_steps:
+            i, j = candidate_pairs(x, radius, skin)
+            hp = _pair_columns(i, j, radius, histories)
+            steps, converged = fire_branch_relax(
+                x,
+                v,
+                state,
+                height,
+                die_radius,
+                i,
+                j,
+                hp,
+                walls,
+                table,
+                rel_tol,
+                zero,
+                0.5 * skin,
+                max_steps - done,
+                patience,
+            )
+            done += steps + 1
+            if converged or done - state[7] >= patience:
+                break
+    finally:
+        numba.set_num_threads(threads)
     return x, done, converged
 
 

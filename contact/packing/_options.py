@@ -79,6 +79,9 @@ class SolverOptions:
     plastic_fire : bool
         Relax a plastic load step in a die by FIRE on the branch forces before the Newton
         iterations (:mod:`._fire_plastic`); without it Newton does the rearrangements.
+    plastic_fire_patience : int
+        FIRE steps of a plastic step without halving the best relative force residual after
+        which Newton takes over (a creeping relaxation, e.g. of the just-jammed start).
     """
 
     fire_tol: float = 1e-6
@@ -102,6 +105,7 @@ class SolverOptions:
     plastic_max_iter: int = 500
     active_set_passes: int = 8
     plastic_fire: bool = True
+    plastic_fire_patience: int = 5000
 
 
 @dataclass(frozen=True)

@@ -39,14 +39,17 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
 
 from ._fire_plastic import relax_branches
 from ._history import EITHER, ELASTIC_BRANCH, LOADING, BranchLaw, ContactHistories
+from ._linear import LinearSolver
 from ._model import ContactLaw, Spheres
 from ._options import SolverOptions
 from ._predictor import _die_geometry
 from ._solver import solve_step
-from ._system import StepResult
+from ._system import TOUCH, StepResult, StepSystem, rattler_mask
 
 __all__ = ["PlasticSteps"]
 
@@ -69,6 +72,9 @@ class PlasticSteps:
         the walls is integrated (:attr:`work`).
     max_passes : int
         Active-set passes at most per step.
+    walls_at : callable, optional
+        ``walls_at(t)``: the walls at load parameter *t*; with it the work of the walls is the
+        Hermite quadrature of *F* (:meth:`accept`), without it the trapezoidal rule.
 
     Attributes
     ----------
@@ -93,13 +99,18 @@ class PlasticSteps:
         spheres: Spheres,
         load_force: Callable[[StepResult], float] | None = None,
         max_passes: int = 8,
+        walls_at: Callable[[float], list] | None = None,
     ):
+        self.law = law
         self.histories = ContactHistories(law, spheres)
+        self._E, self._nu = spheres.E, spheres.nu
         self.load_force = load_force
+        self.walls_at = walls_at
         self.max_passes = int(max_passes)
         self.work = 0.0
         self.elastic_start = False
         self._force = None
+        self._start = None
 
     def solve(
         self, spheres: Spheres, walls: list, law: ContactLaw, *, previous=None, **kwargs
@@ -125,6 +136,8 @@ class PlasticSteps:
                 histories,
                 rel_tol=options.fire_tol,
                 max_steps=options.fire_steps,
+                zero=TOUCH * float(spheres.radius.min()),
+                patience=options.plastic_fire_patience,
             )
             start = Spheres(y, spheres.radius, spheres.E, spheres.nu)
             above = histories.approach_at(y, *geometry) >= histories.history.delta_max
@@ -163,17 +176,87 @@ class PlasticSteps:
         result.plastic_work = new.plastic_work()
         result.passes, result.conflicts = passes, conflicts
         result.fire_steps = fire_steps
+        result.branch_law = law_n
         return result
 
     def accept(self, result: StepResult, t_old: float, t_new: float) -> None:
-        """Commit the histories of an accepted step and add the work of the walls."""
-        self.histories = result.history
+        r"""Commit the histories of an accepted step and add the work of the walls.
+
+        The work of the step is the corrected trapezoidal rule (Hermite quadrature) of the
+        generalised force *F* over the load parameter, :math:`\frac h2(F_a + F_b) +
+        \frac{h^2}{12}(F'_a - F'_b)`, with the slopes :math:`F' = \mathrm{d}F/\mathrm{d}t`
+        along the equilibrium path of the step's branches (:meth:`load_slope`, given
+        ``walls_at``; otherwise the trapezoidal rule).  One-sided slopes at the ends keep the
+        kinks there (contacts switching branch as a step starts) out of the error.
+        """
         if self.load_force is not None:
             force = float(self.load_force(result))
-            if self._force is not None:
-                self.work += 0.5 * (self._force + force) * (t_new - t_old)
+            if self._force is not None and t_new != t_old:
+                h = t_new - t_old
+                self.work += 0.5 * (self._force + force) * h
+                if self.walls_at is not None and self._start is not None:
+                    law_n = result.branch_law
+                    slope_a = self.load_slope(self._start, t_old, law_n)
+                    slope_b = self.load_slope(result.position, t_new, law_n)
+                    self.work += h * h / 12.0 * (slope_a - slope_b)
             self._force = force
+            self._start = result.position
+        self.histories = result.history
         result.work = self.work
+
+    def load_slope(self, x: NDArray, t: float, branch_law: BranchLaw) -> float:
+        r"""Slope :math:`\mathrm{d}F/\mathrm{d}t` of the load force along the equilibrium path
+        at the equilibrium ``x`` ((N, 3), mm) of load parameter ``t``, the contacts frozen on
+        the branches of ``branch_law``.
+
+        With the residual :math:`\mathbf{r}(\mathbf{x}, t) = 0` and the Hessian
+        :math:`\mathbf{H} = -\partial\mathbf{r}/\partial\mathbf{x}`, the path moves by
+        :math:`\mathrm{d}\mathbf{x}/\mathrm{d}t = \mathbf{H}^{-1}\partial_t\mathbf{r}`, so
+        :math:`F' = \partial_t F + \nabla_x F\cdot\mathrm{d}\mathbf{x}/\mathrm{d}t`; the
+        partial derivatives are central differences (relative step 1e-6 of the smallest
+        radius), the solve is :class:`._linear.LinearSolver`'s.  Rattlers stay put.
+        """
+        spheres = self.histories.radius
+        R_min = float(spheres.min())
+        margin = 0.5 * R_min
+        eps = 1e-6 * R_min
+
+        def state(y, s, jacobian=False):
+            system = StepSystem(
+                Spheres(y.copy(), spheres, self._E, self._nu), self.walls_at(s), self.law, margin
+            )
+            system.plastic = branch_law
+            contacts = system.contacts(y)
+            out = system.evaluate(y, None, contacts, jacobian=jacobian)
+            return contacts, out, float(self.load_force(_Forces(contacts, out.P)))
+
+        contacts, out, _ = state(x, t, jacobian=True)
+        if not np.any(out.P > 0.0):
+            return 0.0
+        _, plus, F_plus = state(x, t + eps)
+        _, minus, F_minus = state(x, t - eps)
+        r_t = (plus.r - minus.r) / (2.0 * eps)
+        F_t = (F_plus - F_minus) / (2.0 * eps)
+        N = x.shape[0]
+        rattler = np.repeat(rattler_mask(contacts, out.k, N), 3)
+        k_mean = float(out.k[out.k > 0].mean())
+        H = (-out.J + sp.diags(np.where(rattler, k_mean, 1e-10 * k_mean))).tocsr()
+        r_t[rattler] = 0.0
+        v = LinearSolver(rtol=1e-10).solve(H, r_t, symmetric=True)
+        if v is None:
+            return F_t
+        v = v.reshape(-1, 3)
+        scale = eps / max(float(np.abs(v).max()), 1e-300)
+        F_x_plus = state(x + scale * v, t)[2]
+        F_x_minus = state(x - scale * v, t)[2]
+        return F_t + (F_x_plus - F_x_minus) / (2.0 * scale)
+
+
+class _Forces:
+    """Contacts and their forces, as a load force function reads them from a StepResult."""
+
+    def __init__(self, contacts, force):
+        self.contacts, self.force = contacts, force
 
 
 def _switch(keys, branch, switched, contact_keys, up, down):

@@ -187,6 +187,7 @@ def single_particle(
             lambda res: (
                 0.5 * res.force[(res.contacts.wall >= 0) & moving[res.contacts.wall]].sum()
             ),
+            walls_at=walls_at,
         )
         kwargs = {"solve": steps.solve, "accept": steps.accept}
     results = march(sphere, walls_at, contact_law, gamma, tol=tol, **kwargs)

@@ -20,8 +20,8 @@ and 105493).  This script runs it on two cases that compax also models:
    Without friction or adhesion the compact keeps expanding behind the retracting punch
    with a small force, so the state where the punch pressure falls to 1 % of its maximum is
    reported beside the zero-force state.
-   ``--compax`` adds compax's elasto-plastic die compaction when this checkout provides one
-   (:func:`compax_plastic_die_compaction`).
+   ``--compax`` adds compax's elasto-plastic die compaction of the same packing
+   (:func:`compax_plastic_die_compaction`) and the wall-time ratio.
 
 Run ``python tests/benchmarks/lammps_mdr_peer.py`` (both cases, material A), ``--case sc``
 or ``--case die``, ``--material B``, ``--n 500``, ``--target 0.9``, ``--speed-check`` (repeat
@@ -595,45 +595,26 @@ def at_densities(curve: pd.DataFrame, column: str, densities) -> np.ndarray:
     return np.where((d >= rho[0]) & (d <= rho[-1]), np.interp(d, rho, v), np.nan)
 
 
-def compax_plastic_die_compaction():
-    """compax's elasto-plastic die compaction in this checkout, or None.
+def compax_plastic_die_compaction(packing, E, nu, sigma_y, target_density):
+    """compax's elasto-plastic die compaction of ``packing`` (semi-mechanistic DC law).
 
-    Uses :func:`contact.packing.die_compaction` with ``ContactLaw(kind="semimechanistic",
-    sigma_y=..., loading="DC")`` when ``ContactLaw`` accepts it (the interface of branch
-    issue25-solver), else ``contact.packing.plastic_die_compaction(packing, law,
-    target_density=...)`` with a :class:`contact.PlasticContactLaw` if that exists.
+    :func:`contact.packing.die_compaction` with ``ContactLaw("semimechanistic",
+    sigma_y=sigma_y, loading="DC")``, loading to ``target_density`` in 20 steps and unloading
+    to zero punch force.  ``E`` and ``nu`` are the spheres' (``packing.spheres``).
 
     Returns
     -------
-    callable or None
-        ``(packing, E, nu, sigma_y, target_density) -> pandas.DataFrame`` with a row per
-        step: ``relative_density``, ``punch_pressure_MPa``, ``wall_pressure_MPa``, ``phase``.
+    curve : pandas.DataFrame
+        A row per step: ``relative_density``, ``punch_pressure_MPa``, ``wall_pressure_MPa``,
+        ``phase``.
+    attrs : dict
+        The dataset's attributes (springback, residual die-wall pressure, Heckel fit).
     """
     import contact.packing as cp
-    from contact import ContactError
 
-    try:
-        cp.ContactLaw("semimechanistic", sigma_y=1.0, loading="DC")
-        plastic_law = True
-    except (TypeError, ContactError):
-        plastic_law = False
-    fn = getattr(cp, "plastic_die_compaction", None)
-    if not plastic_law and fn is None:
-        return None
-
-    def run(packing, E, nu, sigma_y, target_density):
-        if plastic_law:
-            law = cp.ContactLaw("semimechanistic", sigma_y=sigma_y, loading="DC")
-            ds = cp.die_compaction(packing, law, target_density=target_density)
-        else:
-            from contact import PlasticContactLaw
-
-            law = PlasticContactLaw("semimechanistic", E, nu, sigma_y, 1.0, loading="DC")
-            ds = fn(packing, law, target_density=target_density)
-        frame = ds.to_dataframe() if hasattr(ds, "to_dataframe") else pd.DataFrame(ds)
-        return frame.reset_index()
-
-    return run
+    law = cp.ContactLaw("semimechanistic", sigma_y=sigma_y, loading="DC")
+    ds = cp.die_compaction(packing, law, target_density=target_density)
+    return ds.to_dataframe().reset_index(), dict(ds.attrs)
 
 
 def unloaded_state(curve: pd.DataFrame, fraction: float = 0.0) -> tuple[float, float]:
@@ -754,22 +735,16 @@ def _die_case(args, material: str) -> str:
         )
     compax_curve = None
     if args.compax:
-        run = compax_plastic_die_compaction()
-        if run is None:
-            print("  compax side not available in this checkout")
-        else:
-            from contact import ContactError
-            from contact.packing import Packing, Spheres
+        from contact.packing import Packing, Spheres
 
-            packing = Packing(Spheres(pk["x"], pk["R"], E, nu), pk["die_radius"], pk["height"])
-            start = time.perf_counter()
-            try:
-                compax_curve = run(packing, E, nu, Y, args.target)
-            except ContactError as err:
-                print(f"  compax side not available in this checkout: {err}")
-            else:
-                elapsed = time.perf_counter() - start
-                print(f"  compax semi-mechanistic (DC) die compaction: {elapsed:.1f} s")
+        packing = Packing(Spheres(pk["x"], pk["R"], E, nu), pk["die_radius"], pk["height"])
+        start = time.perf_counter()
+        compax_curve, compax_attrs = compax_plastic_die_compaction(packing, E, nu, Y, args.target)
+        compax_time = time.perf_counter() - start
+        print(
+            f"  compax semi-mechanistic (DC) die compaction: {compax_time:.1f} s wall; "
+            f"MDR / compax wall time {info['wall_time_s'] / compax_time:.2f}"
+        )
     rho = np.asarray(DIE_REPORT)
     p = at_densities(curve, "punch_pressure_MPa", rho)
     w = at_densities(curve, "wall_pressure_MPa", rho)
@@ -802,12 +777,15 @@ def _die_case(args, material: str) -> str:
     )
     if compax_curve is not None:
         rho_max = float(compax_curve["relative_density"][compax_curve["phase"] == "loading"].max())
-        rho_zero, w_zero = unloaded_state(compax_curve)
+        rho_zero, _ = unloaded_state(compax_curve)
         rho_knee, w_knee = unloaded_state(compax_curve, 0.01)
         print(
             f"  compax: max density {rho_max:.4f}, after unloading {rho_zero:.4f}: springback "
-            f"{rho_max - rho_zero:.4f}; residual die-wall pressure {w_zero:.4g} MPa; 1 % of "
-            f"the maximum punch pressure at density {rho_knee:.4f}, die wall {w_knee:.4g} MPa"
+            f"{rho_max - rho_zero:.4f} (where the punch leaves: unloaded density "
+            f"{compax_attrs.get('unloaded_density', np.nan):.4f}); residual die-wall pressure "
+            f"{compax_attrs.get('residual_wall_pressure_MPa', np.nan):.4g} MPa; 1 % of the "
+            f"maximum punch pressure at density {rho_knee:.4f}, die wall {w_knee:.4g} MPa; "
+            f"Heckel P_y {compax_attrs.get('heckel_yield_pressure_MPa', np.nan):.4g} MPa"
         )
     if slow is not None:
         print(

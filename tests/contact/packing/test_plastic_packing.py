@@ -9,6 +9,7 @@ from contact import ContactError
 from contact.packing import (
     ContactLaw,
     PlasticSteps,
+    SolverOptions,
     die_compaction,
     die_walls,
     heckel_yield_pressure,
@@ -120,3 +121,36 @@ def test_solve_step_asks_for_the_history_of_a_plastic_law():
     walls = die_walls(packing.die_radius, packing.height)
     with pytest.raises(ContactError, match="PlasticSteps"):
         solve_step(packing.spheres, walls, LAW)
+
+
+@pytest.mark.parametrize("kind", ["similarity", "semimechanistic"])
+def test_fire_table_follows_the_loading_law(kind):
+    from contact import PlasticContactLaw
+    from contact.packing._fire_plastic import _unit_law, loading_table
+
+    law = PlasticContactLaw(kind, MCC["E"], MCC["nu"], MCC["sigma_y"], 1.0, "DC")
+    table = loading_table(law)
+    x = np.geomspace(1e-7, 1.9, 2001)
+    P, k, _, _ = law.loading_curve(x)
+    got = np.array([_unit_law(v, table) for v in x])
+    # the predictor's forces, not the solver's: Hermite interpolation between regime kinks
+    np.testing.assert_allclose(got[:, 0], P, rtol=1e-4)
+    np.testing.assert_allclose(got[:, 1], k, rtol=1e-2)
+    assert _unit_law(0.0, table) == (0.0, 0.0)
+
+
+def test_fire_on_the_branch_forces_hands_a_step_over_to_newton():
+    packing = random_packing(12, seed=2, E=MCC["E"], nu=MCC["nu"])
+    walls = die_walls(packing.die_radius, 0.95 * packing.height)
+    results = {}
+    for fire in (True, False):
+        steps = PlasticSteps(LAW, packing.spheres)
+        options = SolverOptions(plastic_fire=fire)
+        results[fire] = steps.solve(
+            packing.spheres, walls, LAW, tol=1e-8, max_iter=500, options=options
+        )
+        assert results[fire].converged, fire
+    assert results[True].fire_steps > 0 and results[False].fire_steps == 0
+    # FIRE found the rearrangement: Newton polishes in a few iterations, a single pass
+    assert results[True].iterations < results[False].iterations
+    assert results[True].iterations <= 10 and results[True].passes == 1

@@ -141,14 +141,16 @@ def test_load_unload_reload_follows_the_mesarovic_johnson_unloading(kind):
     assert np.all(states[-5:] != UNLOADING)
 
 
-def test_plate_work_is_stored_energy_plus_plastic_work():
+@pytest.mark.parametrize("configuration", ["simple", "die", "hydrostatic"])
+def test_plate_work_is_stored_energy_plus_plastic_work(configuration):
     gamma = np.concatenate([np.linspace(0.0, 0.3, 301), np.linspace(0.3, 0.25, 101)[1:]])
-    ds = single_particle("die", "semimechanistic", gamma=gamma, **MCC)
+    ds = single_particle(configuration, "semimechanistic", gamma=gamma, **MCC)
     balance = ds.elastic_energy_Nmm + ds.plastic_work_Nmm
-    # the trapezoidal rule of the plate work, second order in the sub-step (its first step,
-    # where P grows as gamma^(3/2), dominates the error)
+    # the Hermite rule of the plate work (slopes along the equilibrium path), order 2.5 in the
+    # sub-step here: its first step, where P grows as gamma^(3/2), dominates the error (the
+    # trapezoidal rule gave 1e-4 of the work)
     scale = float(ds.work_Nmm.max())
-    np.testing.assert_allclose(ds.work_Nmm, balance, rtol=0, atol=1e-4 * scale)
+    np.testing.assert_allclose(ds.work_Nmm, balance, rtol=0, atol=3e-6 * scale)
     assert ds.plastic_work_Nmm[-1] > 0
 
 
