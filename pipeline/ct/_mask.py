@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 from scipy import ndimage
@@ -18,6 +20,16 @@ _EDGE_RING_PX = 16
 """Width of the air and specimen rings beside the band that give their gray values."""
 _EDGE_BISECTIONS = 12
 """Bisection steps of the mask level (about 0.03 gray levels on a step of 140)."""
+_ENVELOPE_WINDOW_VOX = 41.0
+"""Arc length (voxels) of the running median of the envelope: several open-pore mouths."""
+_ENVELOPE_HALF_WIDTH_VOX = 4.0
+"""Half length of the gray profile sampled along each ray about the level mask's edge."""
+_ENVELOPE_STEP_VOX = 0.25
+"""Sample spacing along a ray (voxels)."""
+_ENVELOPE_DERIVATIVE_SIGMA_VOX = 0.5
+"""σ of the derivative-of-Gaussian along a ray (voxels): the noise, not the edge, is smoothed."""
+_ENVELOPE_MIN_RADIUS_VOX = 8.0
+"""Slices whose level mask is smaller than this radius keep the level mask."""
 
 
 def air_threshold(planes: np.ndarray) -> float:
@@ -177,7 +189,32 @@ def _closing(b: int, closing_vox: int | None) -> int:
 def slice_mask(
     plane: np.ndarray, threshold: float, *, closing_vox: int | None = None
 ) -> np.ndarray:
-    """Specimen cross-section of one slice, internal pores included.
+    """Specimen cross-section of one slice: the envelope, pores open to the surface included.
+
+    Parameters
+    ----------
+    plane : (Y, X) float ndarray
+        Slice on the 8-bit scale.
+    threshold : float
+        Air/material threshold (:func:`air_threshold`).
+    closing_vox : int, optional
+        Closing radius of the level mask (:func:`level_mask`).
+
+    Returns
+    -------
+    (Y, X) bool ndarray
+        :func:`envelope_runs` of the level mask (the same mask as the survey's).
+    """
+    plane = np.ascontiguousarray(plane, dtype=np.float32)
+    level = level_mask(plane, threshold, closing_vox=closing_vox)
+    counts, starts, stops = envelope_runs(plane, 1.0, *mask_runs(level))
+    return _runs_to_mask(counts, starts, stops, plane.shape[1])
+
+
+def level_mask(
+    plane: np.ndarray, threshold: float, *, closing_vox: int | None = None
+) -> np.ndarray:
+    """Specimen cross-section of one slice at one gray level, internal pores included.
 
     Parameters
     ----------
@@ -197,7 +234,8 @@ def slice_mask(
     Notes
     -----
     Like CT-Analyser's shrink-wrap the boundary follows the specimen outline while
-    pores inside are part of the VOI: material (box-filtered gray > threshold) → the
+    closed pores inside are part of the VOI (pores open to the surface are not; the
+    envelope, :func:`envelope_runs`, adds them): material (box-filtered gray > threshold) → the
     largest connected component → closing → hole filling. Large slices are processed on
     a block-mean grid of about 200² and only the boundary band is refined at full
     resolution, which keeps the mask at a few ms per slice.
@@ -406,7 +444,7 @@ def mask_runs(mask):
 
 
 def coarse_body(coarse: np.ndarray, threshold: float, closing_vox: int) -> np.ndarray:
-    """Specimen body on the grid ``coarse``: the steps of :func:`slice_mask` before refining."""
+    """Specimen body on the grid ``coarse``: the steps of :func:`level_mask` before refining."""
     material = ndimage.binary_opening(coarse > threshold)
     labels, n = ndimage.label(material)
     if n == 0:
@@ -423,18 +461,271 @@ def coarse_body(coarse: np.ndarray, threshold: float, closing_vox: int) -> np.nd
 
 
 def plane_runs(plane_raw: np.ndarray, coarse: np.ndarray | None, scale: float, threshold: float):
-    """Mask of one raw slice as row runs (same mask as :func:`slice_mask`).
+    """Level mask of one raw slice as row runs (same mask as :func:`level_mask`).
 
     ``coarse`` is the block-mean grid from :func:`survey_planes` (``None`` for slices
     small enough to be masked at full resolution).
     """
     b = coarse_factor(plane_raw.shape)
     if b == 1:
-        return mask_runs(slice_mask(plane_raw.astype(np.float32) * np.float32(scale), threshold))
+        return mask_runs(level_mask(plane_raw.astype(np.float32) * np.float32(scale), threshold))
     body = coarse_body(coarse, threshold, _closing(b, None))
     inner = ndimage.binary_erosion(body)
     outer = ndimage.binary_dilation(body)
     return band_runs(np.ascontiguousarray(plane_raw), scale, inner, outer, b, threshold)
+
+
+def specimen_runs(
+    plane_raw: np.ndarray, coarse: np.ndarray | None, scale: float, threshold: float
+):
+    """Specimen mask of one raw slice as row runs: the envelope of its level mask.
+
+    The survey's mask (:func:`slice_mask` of the slice on the 8-bit scale):
+    :func:`envelope_runs` of :func:`plane_runs`.
+    """
+    plane = np.ascontiguousarray(plane_raw)
+    return envelope_runs(plane, scale, *plane_runs(plane, coarse, scale, threshold))
+
+
+def envelope_runs(plane: np.ndarray, scale: float, counts, starts, stops):
+    r"""Envelope of a slice's specimen: the level mask with its open surface pores filled.
+
+    Parameters
+    ----------
+    plane : (Y, X) ndarray
+        The slice (uint8, uint16 or float), ``scale`` to the 8-bit scale.
+    counts, starts, stops
+        Row runs of its level mask (:func:`plane_runs`).
+
+    Returns
+    -------
+    counts, starts, stops
+        Row runs of the pixels whose centres lie inside the envelope :math:`R_E(\theta)`;
+        the level mask's runs when it is smaller than a disc of
+        :data:`_ENVELOPE_MIN_RADIUS_VOX`, or when the envelope is not star-shaped
+        enough to rasterise into 8 runs per row.
+
+    Notes
+    -----
+    The bulk volume of a compact (the V of the mass balance, Ch. 4.5) includes the pores
+    open to its surface, while a gray level, or a shrink-wrap at one, leaves them out:
+    they are air-gray and touch the air. The envelope is found along rays from the
+    centroid of the level mask, one per voxel of arc at its mean radius :math:`R_0`
+    (the cross-section is taken to be star-shaped about it, as a cylinder's is):
+
+    1. the ray's edge :math:`R_j` is the outermost maximum of the derivative
+       :math:`-\partial_r (G_s * g)` of the bilinearly sampled gray profile within
+       :data:`_ENVELOPE_HALF_WIDTH_VOX` of the level mask's edge, at least half the
+       profile's largest; for a symmetric point-spread function it is the position of
+       the air–material step whatever the material's gray value (a fixed level, such
+       as the half maximum of the mean step, lies too deep where the surface is binder);
+    2. :math:`R_E(\theta_j)` is the running median of :math:`R_j` over an arc of
+       :data:`_ENVELOPE_WINDOW_VOX`: a ray that enters an open pore finds its edge at
+       the pore's far wall, too deep, and such rays are a minority of any window longer
+       than twice the pore's mouth, so the median bridges the mouth;
+    3. a pixel is inside when its distance from the centroid is below :math:`R_E`,
+       linearly interpolated in :math:`\theta`, so the envelope's area is
+       :math:`\tfrac12 \oint R_E^2\, d\theta` up to the pixel sampling.
+
+    Pores inside the envelope are specimen (pore), not air. Measured against phantoms
+    with open surface pores in ``docs/ct-accuracy.md``.
+    """
+    counts = np.ascontiguousarray(counts, dtype=np.int64)
+    return _envelope_runs(
+        np.ascontiguousarray(plane),
+        float(scale),
+        counts,
+        np.ascontiguousarray(starts, dtype=np.int32),
+        np.ascontiguousarray(stops, dtype=np.int32),
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _inside_runs(offsets, starts, stops, y, x):
+    """Whether pixel (y, x) lies in a run of row y (binary search over the row's runs)."""
+    a, b = offsets[y], offsets[y + 1]
+    while a < b:
+        m = (a + b) // 2
+        if stops[m] <= x:
+            a = m + 1
+        else:
+            b = m
+    return a < offsets[y + 1] and starts[a] <= x
+
+
+@numba.njit(cache=True, nogil=True)
+def _bilinear(plane, y, x):
+    ny, nx = plane.shape
+    y = min(max(y, 0.0), ny - 1.0)
+    x = min(max(x, 0.0), nx - 1.0)
+    i = min(int(y), ny - 2)
+    j = min(int(x), nx - 2)
+    fy, fx = y - i, x - j
+    return (1 - fy) * ((1 - fx) * plane[i, j] + fx * plane[i, j + 1]) + fy * (
+        (1 - fx) * plane[i + 1, j] + fx * plane[i + 1, j + 1]
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _clipped_centre(values):
+    """Mean of the values within 2.5 scaled MADs of the median, re-centred twice.
+
+    A median alone moves towards one-sided outliers (the rays into open pores) by a
+    fraction of the inliers' spread; the clipped mean of the symmetric inliers does not.
+    """
+    centre = np.median(values)
+    spread = 1.4826 * np.median(np.abs(values - centre))
+    if spread <= 0:
+        return centre
+    for _ in range(2):
+        total = 0.0
+        n = 0
+        for v in values:
+            if abs(v - centre) <= 2.5 * spread:
+                total += v
+                n += 1
+        if n == 0:
+            break
+        centre = total / n
+    return centre
+
+
+@numba.njit(cache=True, nogil=True)
+def _envelope_runs(plane, scale, counts, starts, stops):
+    ny, nx = plane.shape
+    offsets = np.zeros(ny + 1, dtype=np.int64)
+    area = 0.0
+    sy = 0.0
+    sx = 0.0
+    i = 0
+    for y in range(ny):
+        offsets[y + 1] = offsets[y] + counts[y]
+        for _ in range(counts[y]):
+            n = stops[i] - starts[i]
+            area += n
+            sy += y * n
+            sx += 0.5 * (starts[i] + stops[i] - 1) * n
+            i += 1
+    r0 = math.sqrt(area / math.pi)
+    if ny < 4 or nx < 4 or r0 < _ENVELOPE_MIN_RADIUS_VOX:
+        return counts.copy(), starts.copy(), stops.copy()
+    cy, cx = sy / area, sx / area
+    n_theta = max(64, int(math.ceil(2.0 * math.pi * r0)))
+    h = _ENVELOPE_STEP_VOX
+    n_half = int(round(_ENVELOPE_HALF_WIDTH_VOX / h))
+    n_s = 2 * n_half + 1
+    s_d = _ENVELOPE_DERIVATIVE_SIGMA_VOX / h
+    k_half = int(math.ceil(4.0 * s_d))
+    kernel = np.empty(2 * k_half + 1)
+    for k in range(-k_half, k_half + 1):
+        kernel[k + k_half] = k * math.exp(-0.5 * (k / s_d) ** 2)
+    r_edge = np.empty(n_theta)
+    profile = np.empty(n_s + 2 * k_half)
+    deriv = np.empty(n_s)
+    r_far = math.hypot(ny, nx)
+    for j in range(n_theta):
+        theta = 2.0 * math.pi * j / n_theta
+        uy, ux = math.sin(theta), math.cos(theta)
+        # The level mask's outermost edge on the ray, marching from r0.
+        r = r0
+        inside = False
+        yy, xx = int(round(cy + r * uy)), int(round(cx + r * ux))
+        if 0 <= yy < ny and 0 <= xx < nx:
+            inside = _inside_runs(offsets, starts, stops, yy, xx)
+        if inside:
+            last = r
+            while r < r_far:
+                r += 0.5
+                yy, xx = int(round(cy + r * uy)), int(round(cx + r * ux))
+                if not (0 <= yy < ny and 0 <= xx < nx):
+                    break
+                if _inside_runs(offsets, starts, stops, yy, xx):
+                    last = r
+                elif r - last > 3.0:
+                    break
+            rc = last
+        else:
+            while r > 0.0:
+                r -= 0.5
+                yy, xx = int(round(cy + r * uy)), int(round(cx + r * ux))
+                if 0 <= yy < ny and 0 <= xx < nx and _inside_runs(offsets, starts, stops, yy, xx):
+                    break
+            rc = r
+        # Gray profile about it and its smoothed outward derivative (negated).
+        for m in range(n_s + 2 * k_half):
+            rr = rc + (m - k_half - n_half) * h
+            profile[m] = _bilinear(plane, cy + rr * uy, cx + rr * ux) * scale
+        top = -1e300
+        for m in range(n_s):
+            acc = 0.0
+            for k in range(2 * k_half + 1):
+                acc += kernel[k] * profile[m + 2 * k_half - k]
+            deriv[m] = acc  # ∝ −∂r(G * g): the kernel is −σ² G′
+            top = max(top, deriv[m])
+        # The outermost local maximum of at least half the largest.
+        best = -1
+        for m in range(n_s - 2, 0, -1):
+            if deriv[m] >= 0.5 * top and deriv[m] >= deriv[m - 1] and deriv[m] > deriv[m + 1]:
+                best = m
+                break
+        if best < 0 or top <= 0:
+            r_edge[j] = rc
+            continue
+        a, b, c = deriv[best - 1], deriv[best], deriv[best + 1]
+        curv = a - 2.0 * b + c
+        off = 0.5 * (a - c) / curv if curv < 0 else 0.0
+        r_edge[j] = rc + (best - n_half + off) * h
+    # Running median over the arc window (circular).
+    w = max(1, int(round(0.5 * _ENVELOPE_WINDOW_VOX * n_theta / (2.0 * math.pi * r0))))
+    env = np.empty(n_theta)
+    window = np.empty(2 * w + 1)
+    for j in range(n_theta):
+        for k in range(-w, w + 1):
+            window[k + w] = r_edge[(j + k) % n_theta]
+        env[j] = _clipped_centre(window)
+    r_lo = env.min() - 1.0
+    r_hi = env.max() + 1.0
+    # Rasterise: pixel centres with distance below the interpolated envelope.
+    out_counts = np.zeros(ny, dtype=np.int64)
+    cap = 8 * ny + 16  # a star-shaped envelope has one or two runs per row, rarely more
+    out_starts = np.empty(cap, dtype=np.int32)
+    out_stops = np.empty(cap, dtype=np.int32)
+    n = 0
+    for y in range(ny):
+        dy = y - cy
+        if abs(dy) >= r_hi:
+            continue
+        half = math.sqrt(r_hi * r_hi - dy * dy)
+        x0 = max(int(math.floor(cx - half)), 0)
+        x1 = min(int(math.ceil(cx + half)) + 1, nx)
+        core = math.sqrt(r_lo * r_lo - dy * dy) if abs(dy) < r_lo and r_lo > 0 else -1.0
+        run_start = -1
+        for x in range(x0, x1):
+            dx = x - cx
+            if core > 0 and abs(dx) < core:
+                ok = True
+            else:
+                dist = math.hypot(dy, dx)
+                t = (math.atan2(dy, dx) % (2.0 * math.pi)) * n_theta / (2.0 * math.pi)
+                j0 = int(t) % n_theta
+                f = t - int(t)
+                ok = dist < (1.0 - f) * env[j0] + f * env[(j0 + 1) % n_theta]
+            if ok and run_start < 0:
+                run_start = x
+            elif not ok and run_start >= 0:
+                if n >= cap:
+                    return counts.copy(), starts.copy(), stops.copy()
+                out_starts[n], out_stops[n] = run_start, x
+                out_counts[y] += 1
+                n += 1
+                run_start = -1
+        if run_start >= 0:
+            if n >= cap:
+                return counts.copy(), starts.copy(), stops.copy()
+            out_starts[n], out_stops[n] = run_start, x1
+            out_counts[y] += 1
+            n += 1
+    return out_counts, out_starts[:n].copy(), out_stops[:n].copy()
 
 
 class MaskRuns:

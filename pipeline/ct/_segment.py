@@ -33,7 +33,7 @@ import numpy as np
 
 from pipeline._errors import InputError
 from pipeline.ct._distributed import histogram_on_cluster, labels_on_cluster
-from pipeline.ct._mask import MaskRuns, air_threshold, coarse_factor, plane_runs, survey_planes
+from pipeline.ct._mask import MaskRuns, air_threshold, coarse_factor, specimen_runs, survey_planes
 from pipeline.ct._preprocess import (
     PreprocessSettings,
     fit_cupping,
@@ -107,7 +107,7 @@ class ScanSurvey:
         Gray value of the specimen edge, the mask level (8-bit scale,
         :func:`pipeline.ct.air_threshold`).
     areas : (Z,) int64 ndarray
-        Mask voxels per slice.
+        Mask voxels per slice (the envelope: open surface pores included).
     centroids : (Z, 2) float ndarray
         Mask centroid per slice.
     axis : SpecimenAxis
@@ -165,8 +165,10 @@ def survey_scan(
     """Pass 1: air threshold, slice masks, axis, ring signals and cupping of a stack.
 
     Every slice is read once: one fused kernel gives its block-mean grid and ring-profile
-    sums, the mask is built on the grid, refined at full resolution in the boundary band
-    and kept as row runs (:class:`MaskRuns`) for the later passes.
+    sums, the mask is built on the grid, refined at full resolution in the boundary band,
+    completed to the specimen's envelope (the pores open to the surface included, as in
+    the bulk volume V of Ch. 4.5; :func:`pipeline.ct._mask.envelope_runs`) and kept as
+    row runs (:class:`MaskRuns`) for the later passes.
 
     Parameters
     ----------
@@ -211,7 +213,9 @@ def survey_scan(
                 raw = reader.read(z0, z1, ahead=(z1, min(z1 + CHUNK, nz)))
                 coarse, sums = survey_planes(raw, scale, b, rho, n_rho, settings.ring_removal)
                 runs = list(
-                    pool.map(plane_runs, raw, coarse, [scale] * (z1 - z0), [threshold] * (z1 - z0))
+                    pool.map(
+                        specimen_runs, raw, coarse, [scale] * (z1 - z0), [threshold] * (z1 - z0)
+                    )
                 )
                 for k, (counts, starts, stops) in enumerate(runs):
                     z = z0 + k

@@ -9,7 +9,7 @@ beyond CT-Analyser's thresholds:
 
 1. **Air at the specimen surface.** The point-spread function mixes the air outside the
    surface into the outermost voxels, which then look like pore and binder. With the
-   surface modelled as the cylinder of the mask's (partial-volume) area about the fitted
+   surface modelled as the cylinder of the mask's (envelope) area about the fitted
    axis, a voxel at depth :math:`d` below it holds the share
    :math:`a = \Phi(-d/\sigma_b)` of air in its blurred value, so the gray value of its
    material is
