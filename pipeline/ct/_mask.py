@@ -567,27 +567,56 @@ def _bilinear(plane, y, x):
 
 
 @numba.njit(cache=True, nogil=True)
-def _clipped_centre(values):
-    """Mean of the values within 2.5 scaled MADs of the median, re-centred twice.
+def _clipped_centre(ordered):
+    """Mean of the values within 2.5 robust σ of the median, re-centred twice.
 
-    A median alone moves towards one-sided outliers (the rays into open pores) by a
-    fraction of the inliers' spread; the clipped mean of the symmetric inliers does not.
+    ``ordered``: the window's values, sorted (odd size); the robust σ is 1.4826 times the median
+    absolute deviation, read off ``ordered`` by merging the distances on either side of
+    the median. A median alone moves towards one-sided outliers (the rays into open
+    pores) by a fraction of the inliers' spread; the clipped mean of the symmetric
+    inliers does not.
     """
-    centre = np.median(values)
-    spread = 1.4826 * np.median(np.abs(values - centre))
+    n = ordered.size
+    m = n // 2
+    centre = ordered[m]
+    lo, hi = m - 1, m + 1
+    distance = 0.0
+    for _ in range(m):
+        left = centre - ordered[lo] if lo >= 0 else np.inf
+        right = ordered[hi] - centre if hi < n else np.inf
+        if left <= right:
+            distance = left
+            lo -= 1
+        else:
+            distance = right
+            hi += 1
+    spread = 1.4826 * distance
     if spread <= 0:
         return centre
     for _ in range(2):
-        total = 0.0
-        n = 0
-        for v in values:
-            if abs(v - centre) <= 2.5 * spread:
-                total += v
-                n += 1
-        if n == 0:
+        # The inliers are a contiguous stretch of the sorted values.
+        a = np.searchsorted(ordered, centre - 2.5 * spread, side="left")
+        b = np.searchsorted(ordered, centre + 2.5 * spread, side="right")
+        if b <= a:
             break
-        centre = total / n
+        centre = ordered[a:b].sum() / (b - a)
     return centre
+
+
+@numba.njit(cache=True, nogil=True)
+def _slide(ordered, old, new):
+    """Replace ``old`` by ``new`` in the sorted array ``ordered``, keeping it sorted."""
+    n = ordered.size
+    i = np.searchsorted(ordered, old)
+    while i < n - 1 and ordered[i] != old:
+        i += 1
+    while i > 0 and ordered[i - 1] > new:
+        ordered[i] = ordered[i - 1]
+        i -= 1
+    while i < n - 1 and ordered[i + 1] < new:
+        ordered[i] = ordered[i + 1]
+        i += 1
+    ordered[i] = new
 
 
 @numba.njit(cache=True, nogil=True)
@@ -679,10 +708,14 @@ def _envelope_runs(plane, scale, counts, starts, stops):
     w = max(1, int(round(0.5 * _ENVELOPE_WINDOW_VOX * n_theta / (2.0 * math.pi * r0))))
     env = np.empty(n_theta)
     window = np.empty(2 * w + 1)
+    for k in range(-w, w + 1):
+        window[k + w] = r_edge[k % n_theta]
+    ordered = np.sort(window)
     for j in range(n_theta):
-        for k in range(-w, w + 1):
-            window[k + w] = r_edge[(j + k) % n_theta]
-        env[j] = _clipped_centre(window)
+        if j > 0:
+            _slide(ordered, window[(j - 1) % window.size], r_edge[(j + w) % n_theta])
+            window[(j - 1) % window.size] = r_edge[(j + w) % n_theta]
+        env[j] = _clipped_centre(ordered)
     r_lo = env.min() - 1.0
     r_hi = env.max() + 1.0
     # Rasterise: pixel centres with distance below the interpolated envelope.
@@ -699,11 +732,18 @@ def _envelope_runs(plane, scale, counts, starts, stops):
         x0 = max(int(math.floor(cx - half)), 0)
         x1 = min(int(math.ceil(cx + half)) + 1, nx)
         core = math.sqrt(r_lo * r_lo - dy * dy) if abs(dy) < r_lo and r_lo > 0 else -1.0
+        # Pixels with |x − cx| < core are inside: jump over them.
+        xc0 = max(int(math.floor(cx - core)) + 1, x0) if core > 0 else x1
+        xc1 = min(int(math.ceil(cx + core)), x1) if core > 0 else x1
         run_start = -1
-        for x in range(x0, x1):
+        x = x0
+        while x < x1:
             dx = x - cx
-            if core > 0 and abs(dx) < core:
+            if xc0 <= x < xc1:
                 ok = True
+                if run_start >= 0:
+                    x = xc1
+                    continue
             else:
                 dist = math.hypot(dy, dx)
                 t = (math.atan2(dy, dx) % (2.0 * math.pi)) * n_theta / (2.0 * math.pi)
@@ -719,6 +759,7 @@ def _envelope_runs(plane, scale, counts, starts, stops):
                 out_counts[y] += 1
                 n += 1
                 run_start = -1
+            x += 1
         if run_start >= 0:
             if n >= cap:
                 return counts.copy(), starts.copy(), stops.copy()
