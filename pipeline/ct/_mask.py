@@ -510,7 +510,7 @@ def envelope_runs(plane: np.ndarray, scale: float, counts, starts, stops):
     The bulk volume of a compact (the V of the mass balance, Ch. 4.5) includes the pores
     open to its surface, while a gray level, or a shrink-wrap at one, leaves them out:
     they are air-gray and touch the air. The envelope is found along rays from the
-    centroid of the level mask, one per two voxels of arc at its mean radius :math:`R_0`
+    centroid of the level mask, one per voxel of arc at its mean radius :math:`R_0`
     (the cross-section is taken to be star-shaped about it, as a cylinder's is):
 
     1. the ray's edge :math:`R_j` is the outermost maximum of the derivative
@@ -639,12 +639,12 @@ def _envelope_runs(plane, scale, counts, starts, stops):
     if ny < 4 or nx < 4 or r0 < _ENVELOPE_MIN_RADIUS_VOX:
         return counts.copy(), starts.copy(), stops.copy()
     cy, cx = sy / area, sx / area
-    n_theta = max(64, int(math.ceil(math.pi * r0)))
+    n_theta = max(64, int(math.ceil(2.0 * math.pi * r0)))
     h = _ENVELOPE_STEP_VOX
     n_half = int(round(_ENVELOPE_HALF_WIDTH_VOX / h))
     n_s = 2 * n_half + 1
     s_d = _ENVELOPE_DERIVATIVE_SIGMA_VOX / h
-    k_half = int(math.ceil(4.0 * s_d))
+    k_half = int(math.ceil(3.0 * s_d))
     kernel = np.empty(2 * k_half + 1)
     for k in range(-k_half, k_half + 1):
         kernel[k + k_half] = k * math.exp(-0.5 * (k / s_d) ** 2)
