@@ -21,7 +21,7 @@ _EDGE_RING_PX = 16
 _EDGE_BISECTIONS = 12
 """Bisection steps of the mask level (about 0.03 gray levels on a step of 140)."""
 _ENVELOPE_WINDOW_VOX = 41.0
-"""Arc length (voxels) of the running median of the envelope: several open-pore mouths."""
+"""Arc length (voxels) of the envelope's running robust centre: several open-pore mouths."""
 _ENVELOPE_HALF_WIDTH_VOX = 4.0
 """Half length of the gray profile sampled along each ray about the level mask's edge."""
 _ENVELOPE_STEP_VOX = 0.25
@@ -502,8 +502,8 @@ def envelope_runs(plane: np.ndarray, scale: float, counts, starts, stops):
     counts, starts, stops
         Row runs of the pixels whose centres lie inside the envelope :math:`R_E(\theta)`;
         the level mask's runs when it is smaller than a disc of
-        :data:`_ENVELOPE_MIN_RADIUS_VOX`, or when the envelope is not star-shaped
-        enough to rasterise into 8 runs per row.
+        :data:`_ENVELOPE_MIN_RADIUS_VOX`, or when the envelope needs more than 8 runs
+        per row on average (far from star-shaped).
 
     Notes
     -----
@@ -519,10 +519,11 @@ def envelope_runs(plane: np.ndarray, scale: float, counts, starts, stops):
        profile's largest; for a symmetric point-spread function it is the position of
        the air–material step whatever the material's gray value (a fixed level, such
        as the half maximum of the mean step, lies too deep where the surface is binder);
-    2. :math:`R_E(\theta_j)` is the running median of :math:`R_j` over an arc of
-       :data:`_ENVELOPE_WINDOW_VOX`: a ray that enters an open pore finds its edge at
-       the pore's far wall, too deep, and such rays are a minority of any window longer
-       than twice the pore's mouth, so the median bridges the mouth;
+    2. :math:`R_E(\theta_j)` is the running robust centre of :math:`R_j` over an arc of
+       :data:`_ENVELOPE_WINDOW_VOX` (:func:`_clipped_centre`: the mean of the rays within
+       2.5 robust σ of the median): a ray that enters an open pore finds its edge at the
+       pore's far wall, too deep, and such rays are a minority of any window longer than
+       twice the pore's mouth, so the centre bridges the mouth;
     3. a pixel is inside when its distance from the centroid is below :math:`R_E`,
        linearly interpolated in :math:`\theta`, so the envelope's area is
        :math:`\tfrac12 \oint R_E^2\, d\theta` up to the pixel sampling.
