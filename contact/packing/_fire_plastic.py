@@ -319,7 +319,7 @@ def relax_branches(
     rel_tol: float,
     max_steps: int,
     zero: float = 0.0,
-    patience: int = 5000,
+    patience: int = 50_000,
 ) -> tuple[NDArray, int, bool]:
     """Relax a plastic load step in a die by FIRE on the branch forces of ``histories``.
 

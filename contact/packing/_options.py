@@ -105,7 +105,7 @@ class SolverOptions:
     plastic_max_iter: int = 500
     active_set_passes: int = 8
     plastic_fire: bool = True
-    plastic_fire_patience: int = 5000
+    plastic_fire_patience: int = 50_000
 
 
 @dataclass(frozen=True)
