@@ -3,6 +3,7 @@ tessellation, accuracy, comparison of scans."""
 
 from pipeline.ct._accuracy import (
     QuantificationAccuracy,
+    pool_accuracies,
     score_phantom,
     score_phantom_estimates,
     score_segmentation,
@@ -79,6 +80,7 @@ __all__ = [
     "gaussian_smooth",
     "phase_scores",
     "phase_targets",
+    "pool_accuracies",
     "radial_profiles",
     "radial_tessellation",
     "rim_ring",

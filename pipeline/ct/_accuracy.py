@@ -8,7 +8,7 @@ measures how far those of a segmentation are from the truth of a phantom
 from __future__ import annotations
 
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -242,6 +242,122 @@ def score_segmentation(
         ]
     )
     return QuantificationAccuracy(elements, pd.DataFrame(rows), pd.DataFrame(summary), specimen)
+
+
+def pool_accuracies(accuracies: Sequence[QuantificationAccuracy]) -> QuantificationAccuracy:
+    r"""Scores of independent phantoms taken as one sample: the figures of their mean.
+
+    The issue's ring figures are fractions averaged over the sectors and discs of one
+    specimen; averaging the ring errors over n independent phantoms (structure and noise
+    drawn anew) is the same estimator with n times the samples, and the spread between
+    phantoms gives its standard error, which one phantom cannot.
+
+    Parameters
+    ----------
+    accuracies : sequence of QuantificationAccuracy
+        The scores of n ≥ 1 phantoms with the same tessellation geometry
+        (:func:`score_segmentation`).
+
+    Returns
+    -------
+    QuantificationAccuracy
+        ``elements``: all phantoms' elements, with a ``phantom`` column (0 … n − 1).
+        ``rings``: per phase × ring the mean ``true_fraction``, ``measured_fraction`` and
+        ``error_pp`` over the phantoms, ``error_se_pp`` (their standard error) and
+        ``rim`` (the rim ring of any phantom). ``phases``: ``max_ring_error_pp`` and
+        ``rim_error_pp`` of the mean ring errors, ``trend_pp_per_mm`` fitted to all
+        phantoms' interior ring errors and ``trend_se_pp_per_mm``, ``element_mae_pp``
+        over all elements, and the means of the voxel scores and fractions.
+        ``specimen``: the mean volumes and ``volume_error_pct``, and
+        ``volume_error_se_pct``. Standard errors are NaN for one phantom.
+
+    Raises
+    ------
+    InputError
+        If ``accuracies`` is empty or the phantoms' rings differ.
+
+    Notes
+    -----
+    With :math:`\varepsilon^{(k)}_{p,i}` the ring error of phase :math:`p` in ring
+    :math:`i` of phantom :math:`k` (:func:`score_segmentation`) and :math:`s` the sample
+    standard deviation over the phantoms,
+
+    .. math:: \bar\varepsilon_{p,i} = \frac{1}{n} \sum_k \varepsilon^{(k)}_{p,i},
+              \qquad \mathrm{SE}(\bar\varepsilon_{p,i}) = s_k(\varepsilon^{(k)}_{p,i})
+              / \sqrt{n}.
+
+    The trend :math:`\hat b_p` is the least-squares slope of all
+    :math:`\varepsilon^{(k)}_{p,i}` of the interior rings against the ring mid radius
+    (with the same rings in every phantom, the mean of the per-phantom slopes
+    :math:`b^{(k)}_p`), and :math:`\mathrm{SE}(\hat b_p) = s_k(b^{(k)}_p)/\sqrt{n}`.
+    A ring is interior when it is interior in every phantom.
+    """
+    if not accuracies:
+        raise InputError("accuracies: expected the scores of at least one phantom, got none")
+    n = len(accuracies)
+    keys = ["phase", "ring", "ring_center_mm"]
+    layout = accuracies[0].rings[keys]
+    for k, acc in enumerate(accuracies[1:], start=1):
+        if not acc.rings[keys].equals(layout):
+            raise InputError(
+                f"accuracies: expected the rings of phantom 0 in every phantom, phantom {k} "
+                f"has {acc.rings['ring'].max()} rings with centres "
+                f"{sorted(acc.rings['ring_center_mm'].unique().tolist())} mm"
+            )
+
+    def se(values: np.ndarray, axis: int = 0) -> np.ndarray:
+        if n < 2:
+            return np.full(np.delete(values.shape, axis), np.nan)
+        return np.std(values, axis=axis, ddof=1) / np.sqrt(n)
+
+    stacked = {
+        column: np.stack([acc.rings[column].to_numpy(float) for acc in accuracies])
+        for column in ("true_fraction", "measured_fraction", "error_pp")
+    }
+    rim = np.any(np.stack([acc.rings["rim"].to_numpy(bool) for acc in accuracies]), axis=0)
+    rings = layout.copy()
+    for column, values in stacked.items():
+        rings[column] = values.mean(axis=0)
+    rings["error_se_pp"] = se(stacked["error_pp"])
+    rings["rim"] = rim
+    interior = ~rim & np.all(np.isfinite(stacked["error_pp"]), axis=0)
+
+    per_phantom = [acc.phases.set_index("phase") for acc in accuracies]
+    elements = pd.concat(
+        [acc.elements.assign(phantom=k) for k, acc in enumerate(accuracies)], ignore_index=True
+    )
+    centers = layout["ring_center_mm"].to_numpy(float)
+    summary = []
+    for phase in per_phantom[0].index:
+        mine = (layout["phase"] == phase).to_numpy()
+        inner, rim_row = mine & interior, mine & rim
+        slopes = np.array([p.loc[phase, "trend_pp_per_mm"] for p in per_phantom])
+        means = {
+            column: float(np.mean([p.loc[phase, column] for p in per_phantom]))
+            for column in ("recall", "precision", "f1", "true_fraction", "predicted_fraction")
+        }
+        error = rings["error_pp"].to_numpy()
+        summary.append(
+            {
+                "phase": phase,
+                "element_mae_pp": float(
+                    elements.loc[elements["phase"] == phase, "error_pp"].abs().mean()
+                ),
+                "max_ring_error_pp": float(np.max(np.abs(error[inner])))
+                if inner.any()
+                else float("nan"),
+                "rim_error_pp": float(error[rim_row].mean()) if rim_row.any() else float("nan"),
+                "trend_pp_per_mm": _trend(
+                    np.tile(centers[inner], n), stacked["error_pp"][:, inner].ravel()
+                ),
+                "trend_se_pp_per_mm": float(se(slopes)),
+                **means,
+            }
+        )
+    volumes = pd.concat([acc.specimen for acc in accuracies], ignore_index=True)
+    specimen = volumes.mean().to_frame().T
+    specimen["volume_error_se_pct"] = float(se(volumes["volume_error_pct"].to_numpy()))
+    return QuantificationAccuracy(elements, rings, pd.DataFrame(summary), specimen)
 
 
 def score_phantom(

@@ -8,9 +8,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pipeline._errors import InputError
 from pipeline.ct import (
     PHASES,
     QuantificationAccuracy,
+    pool_accuracies,
     radial_tessellation,
     ring_r_max,
     score_phantom,
@@ -99,6 +101,65 @@ def test_trend_is_the_least_squares_slope():
     phases = acc.phases.set_index("phase")
     assert phases.loc["sucrose", "trend_pp_per_mm"] == pytest.approx(slope, rel=1e-12)
     assert phases.loc["sucrose", "trend_pp_per_mm"] > 0
+
+
+def _perturbed_scores(small_labels, seed, **overrides):
+    """Scores of the small phantom with a random share of its voxels relabelled."""
+    rng = np.random.default_rng(seed)
+    predicted = small_labels.copy()
+    change = (small_labels > 0) & (rng.random(small_labels.shape) < 0.1)
+    predicted[change] = rng.integers(1, 5, size=int(change.sum()))
+    return _score(predicted, small_labels, **overrides)
+
+
+SUMMARY = ["element_mae_pp", "max_ring_error_pp", "rim_error_pp", "trend_pp_per_mm", "f1"]
+
+
+def test_pooling_one_phantom_keeps_its_figures(small_labels):
+    acc = _perturbed_scores(small_labels, 0)
+    pooled = pool_accuracies([acc])
+    np.testing.assert_allclose(
+        pooled.phases[SUMMARY].to_numpy(), acc.phases[SUMMARY].to_numpy(), rtol=1e-12
+    )
+    np.testing.assert_allclose(pooled.rings["error_pp"], acc.rings["error_pp"], rtol=1e-12)
+    assert pooled.volume_error_pct == pytest.approx(acc.volume_error_pct, rel=1e-12)
+    assert pooled.phases["trend_se_pp_per_mm"].isna().all()
+    assert pooled.rings["error_se_pp"].isna().all()
+
+
+def test_pooling_averages_rings_and_takes_the_se_from_the_phantoms(small_labels):
+    accs = [_perturbed_scores(small_labels, seed) for seed in (1, 2, 3)]
+    pooled = pool_accuracies(accs)
+    errors = np.stack([a.rings["error_pp"].to_numpy() for a in accs])
+    np.testing.assert_allclose(pooled.rings["error_pp"], errors.mean(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(
+        pooled.rings["error_se_pp"], errors.std(axis=0, ddof=1) / np.sqrt(3), rtol=1e-12
+    )
+    phases = pooled.phases.set_index("phase")
+    slopes = np.stack([a.phases["trend_pp_per_mm"].to_numpy() for a in accs])
+    # Same rings in every phantom: the slope fitted to all is the mean of the slopes.
+    np.testing.assert_allclose(phases["trend_pp_per_mm"], slopes.mean(axis=0), rtol=1e-9)
+    np.testing.assert_allclose(
+        phases["trend_se_pp_per_mm"], slopes.std(axis=0, ddof=1) / np.sqrt(3), rtol=1e-12
+    )
+    rings = pooled.rings
+    for phase in PHASES:
+        mine = rings[(rings["phase"] == phase) & ~rings["rim"]]["error_pp"]
+        assert phases.loc[phase, "max_ring_error_pp"] == pytest.approx(mine.abs().max())
+        rim = rings[(rings["phase"] == phase) & rings["rim"]]["error_pp"]
+        assert phases.loc[phase, "rim_error_pp"] == pytest.approx(float(rim.iloc[0]))
+    assert len(pooled.elements) == sum(len(a.elements) for a in accs)
+    assert sorted(pooled.elements["phantom"].unique()) == [0, 1, 2]
+    volumes = np.array([a.volume_error_pct for a in accs])
+    assert pooled.volume_error_pct == pytest.approx(volumes.mean())
+
+
+def test_pooling_needs_the_same_rings(small_labels):
+    with pytest.raises(InputError, match="accuracies"):
+        pool_accuracies([])
+    coarse = _perturbed_scores(small_labels, 0, ring_width_mm=0.25)
+    with pytest.raises(InputError, match="phantom 1"):
+        pool_accuracies([_perturbed_scores(small_labels, 0), coarse])
 
 
 def test_ring_r_max_whole_rings():
