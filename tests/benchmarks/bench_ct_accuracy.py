@@ -17,7 +17,19 @@ element) would have,
 and a "tracking" case with a true radial trend (``--enrichment``: sucrose +e at the axis,
 −e at the rim, binder, pores and aluminium the other way) is scored at each voxel size
 without targets. A missed target of the soft estimate prints "NOT met" and the exit status
-is 1 (the hard estimate's verdicts are printed beside it). Options:
+is 1 (the hard estimate's verdicts are printed beside it).
+
+Every case is scored on several independent phantoms (``--seeds``: structure seeds, each
+with its own noise seed), because one 0.6 mm phantom's five-ring slope scatters by about
+±0.3 pp/mm, the size of the trend target. Each phantom's figures are printed, then the
+pooled ones (:func:`pipeline.ct.pool_accuracies`): the ring errors averaged over the
+phantoms and their largest interior value and rim ring, the trend fitted to all phantoms'
+ring errors with its standard error from the phantom-to-phantom scatter of the slopes
+(s/√n), and the mean element MAE, F1 and volume error. The issue's ring figures are means
+over sectors and discs; a mean over independent phantoms as well is the same estimator
+with more samples, so the ring and rim verdicts use the mean ring errors. The trend verdict
+uses the pooled slope and says whether it is distinguishable from zero (|slope| > 2 SE).
+The default, three phantoms of every case, takes about 5–7 min on 2 cores. Options:
 
 ``--diameter-mm 2.9 --height-mm 0.6``  the phantom (default: 5.7 Mvox at 10 µm, a few
                                       minutes on 2 cores; the thesis's specimen is
@@ -32,7 +44,10 @@ is 1 (the hard estimate's verdicts are printed beside it). Options:
 ``--hard-aluminium``                  aluminium as hard-labelled voxels instead of partial
                                       volume (sub-voxel grains, as real scans show them);
 ``--psf-tail 0.1``                    share of the PSF in a 3-voxel tail (default 0);
-``--seed 0 --noise-seed 1``           structure and scan-noise seeds.
+``--seeds 0 1 2 --noise-seed 1``      structure seeds of the phantoms of each case; the
+                                      i-th gets scan-noise seed ``noise_seed + i``
+                                      (``--seeds 5 --noise-seed 2``: one phantom, seeds
+                                      5 and 2).
 """
 
 from __future__ import annotations
@@ -68,7 +83,7 @@ def fractions_85_15() -> dict[str, float]:
     return {"pore": POROSITY, **{k: (1 - POROSITY) * v / total for k, v in volumes.items()}}
 
 
-def phantom_spec(voxel_um: float, artefacts: bool, args, enrichment: float = 0.0):
+def phantom_spec(voxel_um: float, artefacts: bool, args, seed: int, enrichment: float = 0.0):
     from pipeline.synthetic.phantom import PhantomSpec
 
     r_vox = args.diameter_mm * 1e3 / voxel_um / 2
@@ -89,7 +104,7 @@ def phantom_spec(voxel_um: float, artefacts: bool, args, enrichment: float = 0.0
         aluminium_partial_volume=not args.hard_aluminium,
         psf_tail_fraction=args.psf_tail,
         core_enrichment=enrichment,
-        seed=args.seed,
+        seed=seed,
         **imaging,
     )
 
@@ -114,7 +129,7 @@ def _checks(voxel_um: float, phase: str, row) -> tuple[float, list]:
 
 def _constant_errors(acc) -> dict[str, tuple[float, float]]:
     """Largest interior ring error and element MAE (pp) of a constant estimate: the global
-    true fraction in every element."""
+    true fraction in every element (of the phantoms' mean ring profile when pooled)."""
     rings = acc.rings[~acc.rings["rim"]]
     truth = acc.phases.set_index("phase")["true_fraction"]
     elements = acc.elements.groupby("phase", sort=False)["true_fraction"]
@@ -127,32 +142,81 @@ def _constant_errors(acc) -> dict[str, tuple[float, float]]:
     }
 
 
-def report(voxel_um: float, case: str, scores: dict, wall_s: float, n_vox: int) -> bool:
-    """Print one case's figures, hard | soft; True when the soft estimate meets its targets."""
+def _interior_errors(acc, phase: str, column: str = "error_pp"):
+    rings = acc.rings[~acc.rings["rim"] & (acc.rings["phase"] == phase)]
+    return rings[column].to_numpy()
+
+
+def _figures(row) -> str:
+    """max|ring|, rim, trend (± SE when pooled) and element MAE of one phases row."""
+    se = row.get("trend_se_pp_per_mm", math.nan)
+    trend = f"{row['trend_pp_per_mm']:+7.3f}" + (f"±{se:5.3f}" if math.isfinite(se) else "")
+    return (
+        f"{row['max_ring_error_pp']:9.2f} {row['rim_error_pp']:+6.2f} {trend:>13s} "
+        f"{row['element_mae_pp']:5.2f}"
+    )
+
+
+def report(voxel_um: float, case: str, runs: list, wall_s: float, n_vox: int) -> bool:
+    """Print one case's figures per phantom and pooled, hard | soft; True when the pooled
+    soft estimate meets its targets.
+
+    ``runs`` holds ``(seed, noise_seed, scores)`` per phantom, ``scores`` as
+    :func:`pipeline.ct.score_phantom_estimates` returns them.
+    """
+    from pipeline.ct import pool_accuracies
+
     label = {
         "clean": "no cupping, no rings",
         "artefacts": "cupping + beam hardening + rings",
         "tracking": "tracking: a true radial trend, no targets",
     }[case]
-    print(f"\n== {voxel_um:g} um voxels, {label}: {n_vox / 1e6:.1f} Mvox, {wall_s:.1f} s")
-    hard, soft = scores["hard"], scores["soft"]
+    names = [f"{seed}/{noise}" for seed, noise, _ in runs]
+    print(
+        f"\n== {voxel_um:g} um voxels, {label}: {n_vox / 1e6:.1f} Mvox, {len(runs)} phantom(s)"
+        f" (structure/noise seeds {', '.join(names)}), {wall_s:.1f} s"
+    )
+    pooled = {
+        name: pool_accuracies([scores[name] for _, _, scores in runs]) for name in ("hard", "soft")
+    }
+    hard, soft = pooled["hard"], pooled["soft"]
     print("   ring errors (pp, compax - truth), interior rings of 0.25 mm, hard | soft:")
-    rings = {name: acc.rings[~acc.rings["rim"]] for name, acc in scores.items()}
     for phase in hard.phases["phase"]:
-        errors = [
-            rings[name].loc[rings[name]["phase"] == phase, "error_pp"].to_numpy()
-            for name in ("hard", "soft")
+        rows = [
+            (name, [_interior_errors(scores[e], phase) for e in ("hard", "soft")])
+            for name, (_, _, scores) in zip(names, runs, strict=True)
         ]
-        text = " | ".join(" ".join(f"{e:+6.2f}" for e in values) for values in errors)
-        print(f"     {phase:9s} {text}")
-    if case == "tracking":
-        true = rings["hard"]
-        print("   true ring fractions (%):")
-        for phase, group in true.groupby("phase", sort=False):
-            print(
-                f"     {phase:9s} " + " ".join(f"{100 * f:6.2f}" for f in group["true_fraction"])
+        if len(runs) > 1:
+            rows.append(("mean", [_interior_errors(pooled[e], phase) for e in ("hard", "soft")]))
+            rows.append(
+                (
+                    "± SE",
+                    [_interior_errors(pooled[e], phase, "error_se_pp") for e in ("hard", "soft")],
+                )
             )
-    header = f"{'max|ring|':>9s} {'rim':>6s} {'trend':>7s} {'MAE':>5s}"
+        for name, errors in rows:
+            fmt = "6.2f" if name == "± SE" else "+6.2f"
+            text = " | ".join(" ".join(f"{e:{fmt}}" for e in values) for values in errors)
+            print(f"     {phase:9s} {name:>5s} {text}")
+    if case == "tracking":
+        print("   true ring fractions (%, mean of the phantoms):")
+        for phase in hard.phases["phase"]:
+            true = _interior_errors(hard, phase, "true_fraction")
+            print(f"     {phase:9s} " + " ".join(f"{100 * f:6.2f}" for f in true))
+    header = f"{'max|ring|':>9s} {'rim':>6s} {'trend':>13s} {'MAE':>5s}"
+    print(f"   per phantom: {'phase':9s} hard: {header}   soft: {header}     F1  volume")
+    for name, (_, _, scores) in zip(names, runs, strict=True):
+        phases = {e: scores[e].phases.set_index("phase") for e in ("hard", "soft")}
+        for phase, row in phases["hard"].iterrows():
+            print(
+                f"   {name:>11s}  {phase:9s}       {_figures(row)}"
+                f"         {_figures(phases['soft'].loc[phase])} {row['f1']:6.3f}"
+                f" {scores['hard'].volume_error_pct:+.3f} %"
+            )
+    print(
+        f"   pooled over {len(runs)} phantom(s): ring figures of the mean ring errors, trend"
+        " fitted to all phantoms' rings ± its SE (scatter of the phantoms' slopes / sqrt n):"
+    )
     print(
         f"   {'phase':9s} {'target':>6s}   hard: {header}   soft: {header} {'verdict':7s}"
         f" {'const.':>6s} {'MAE':>5s}  recall  prec.    F1"
@@ -164,12 +228,6 @@ def report(voxel_um: float, case: str, scores: dict, wall_s: float, n_vox: int) 
         phase = row["phase"]
         srow = soft_phases.loc[phase]
         ring_t, checks = _checks(voxel_um, phase, srow)
-        figures = []
-        for r in (row, srow):
-            figures.append(
-                f"{r['max_ring_error_pp']:9.2f} {r['rim_error_pp']:+6.2f} "
-                f"{r['trend_pp_per_mm']:+7.3f} {r['element_mae_pp']:5.2f}"
-            )
         if case == "tracking":
             mark = ""
         else:
@@ -177,11 +235,17 @@ def report(voxel_um: float, case: str, scores: dict, wall_s: float, n_vox: int) 
             ok &= all(m == "met" for m in marks)
             mark = ("met" if all(m == "met" for m in marks) else "NOT met") if marks else ""
         print(
-            f"   {phase:9s} {ring_t:6.2f}         {figures[0]}         {figures[1]} {mark:7s}"
-            f" {constant[phase][0]:6.2f} {constant[phase][1]:5.2f}  {row['recall']:6.3f}"
-            f" {row['precision']:6.3f}"
-            f" {row['f1']:6.3f}"
+            f"   {phase:9s} {ring_t:6.2f}         {_figures(row)}         {_figures(srow)}"
+            f" {mark:7s} {constant[phase][0]:6.2f} {constant[phase][1]:5.2f}"
+            f"  {row['recall']:6.3f} {row['precision']:6.3f} {row['f1']:6.3f}"
         )
+    if len(runs) > 1:
+        words = []
+        for phase, srow in soft_phases.iterrows():
+            slope, two_se = srow["trend_pp_per_mm"], 2 * srow["trend_se_pp_per_mm"]
+            nonzero = "distinguishable" if abs(slope) > two_se else "not distinguishable"
+            words.append(f"{phase} {slope:+.3f} ± {two_se:.3f} ({nonzero} from 0)")
+        print("   soft trend, pooled ± 2 SE (pp/mm): " + ", ".join(words))
     if case != "tracking":
         hard_marks = []
         for _, row in hard.phases.iterrows():
@@ -190,14 +254,14 @@ def report(voxel_um: float, case: str, scores: dict, wall_s: float, n_vox: int) 
         met = sum(m == "met" for m in hard_marks)
         print(f"   (hard labels meet {met} of the {len(hard_marks)} targets of this case)")
     volume = hard.volume_error_pct
+    se = float(hard.specimen["volume_error_se_pct"].iloc[0])
+    text = f"{volume:+.3f} %" + (f" ± {se:.3f}" if math.isfinite(se) else "")
     if voxel_um <= 10 and case != "tracking":
         mark = verdict(volume, VOLUME_TARGET_PCT)
         ok &= mark == "met"
-        print(
-            f"   specimen volume error {volume:+.3f} % (target <= {VOLUME_TARGET_PCT} %): {mark}"
-        )
+        print(f"   specimen volume error {text} (target <= {VOLUME_TARGET_PCT} %): {mark}")
     else:
-        print(f"   specimen volume error {volume:+.3f} %")
+        print(f"   specimen volume error {text}")
     phases = hard.phases.set_index("phase")
     chance = phases.loc["aluminium", "true_fraction"]
     print(f"   aluminium recall {phases.loc['aluminium', 'recall']:.3f} (chance {chance:.3f})")
@@ -216,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-edge-correction", dest="edge_correction", action="store_false")
     parser.add_argument("--hard-aluminium", action="store_true")
     parser.add_argument("--psf-tail", type=float, default=0.0)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--noise-seed", type=int, default=1)
     args = parser.parse_args(argv)
 
@@ -241,14 +305,18 @@ def main(argv: list[str] | None = None) -> int:
     for voxel_um in args.voxels_um:
         for case in args.cases:
             enrichment = args.enrichment if case == "tracking" else 0.0
-            spec = phantom_spec(voxel_um, case == "artefacts", args, enrichment)
             began = time.perf_counter()
-            scores = score_phantom_estimates(
-                spec, noise_seed=args.noise_seed, soft=soft, **GEOMETRY
-            )
+            runs = []
+            for i, seed in enumerate(args.seeds):
+                spec = phantom_spec(voxel_um, case == "artefacts", args, seed, enrichment)
+                noise_seed = args.noise_seed + i
+                scores = score_phantom_estimates(
+                    spec, noise_seed=noise_seed, soft=soft, **GEOMETRY
+                )
+                runs.append((seed, noise_seed, scores))
             wall = time.perf_counter() - began
             n_vox = spec.shape[0] * spec.shape[1] * spec.shape[2]
-            all_met &= report(voxel_um, case, scores, wall, n_vox)
+            all_met &= report(voxel_um, case, runs, wall, n_vox)
     print(
         "\nall accuracy targets of the soft estimate met"
         if all_met
