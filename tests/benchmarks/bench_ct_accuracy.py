@@ -29,7 +29,10 @@ ring errors with its standard error from the phantom-to-phantom scatter of the s
 over sectors and discs; a mean over independent phantoms as well is the same estimator
 with more samples, so the ring and rim verdicts use the mean ring errors. The trend verdict
 uses the pooled slope and says whether it is distinguishable from zero (|slope| > 2 SE).
-The default, three phantoms of every case, takes about 5–7 min on 2 cores. Options:
+By default the clean cases, which hold the "Done when" targets, are scored on six phantoms
+(with three the standard error of a trend is about 0.1 pp/mm, a third of the target) and
+the artefacts and tracking cases on the first three (their trends miss or have no target
+by a wide margin); the default takes 4–8 min on 2 cores. Options:
 
 ``--diameter-mm 2.9 --height-mm 0.6``  the phantom (default: 5.7 Mvox at 10 µm, a few
                                       minutes on 2 cores; the thesis's specimen is
@@ -44,10 +47,12 @@ The default, three phantoms of every case, takes about 5–7 min on 2 cores. Opt
 ``--hard-aluminium``                  aluminium as hard-labelled voxels instead of partial
                                       volume (sub-voxel grains, as real scans show them);
 ``--psf-tail 0.1``                    share of the PSF in a 3-voxel tail (default 0);
-``--seeds 0 1 2 --noise-seed 1``      structure seeds of the phantoms of each case; the
+``--seeds 0 1 2 3 4 5 --noise-seed 1`` structure seeds of the clean cases' phantoms; the
                                       i-th gets scan-noise seed ``noise_seed + i``
                                       (``--seeds 5 --noise-seed 2``: one phantom, seeds
-                                      5 and 2).
+                                      5 and 2);
+``--other-phantoms 3``                how many of them (the first) the artefacts and
+                                      tracking cases use.
 """
 
 from __future__ import annotations
@@ -280,9 +285,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-edge-correction", dest="edge_correction", action="store_false")
     parser.add_argument("--hard-aluminium", action="store_true")
     parser.add_argument("--psf-tail", type=float, default=0.0)
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4, 5])
+    parser.add_argument("--other-phantoms", type=int, default=3)
     parser.add_argument("--noise-seed", type=int, default=1)
     args = parser.parse_args(argv)
+    if args.other_phantoms < 1:
+        parser.error(f"--other-phantoms: expected at least 1, got {args.other_phantoms}")
 
     from pipeline.ct import SoftFractionOptions, score_phantom_estimates
 
@@ -307,7 +315,8 @@ def main(argv: list[str] | None = None) -> int:
             enrichment = args.enrichment if case == "tracking" else 0.0
             began = time.perf_counter()
             runs = []
-            for i, seed in enumerate(args.seeds):
+            seeds = args.seeds if case == "clean" else args.seeds[: args.other_phantoms]
+            for i, seed in enumerate(seeds):
                 spec = phantom_spec(voxel_um, case == "artefacts", args, seed, enrichment)
                 noise_seed = args.noise_seed + i
                 scores = score_phantom_estimates(
