@@ -28,14 +28,16 @@ ring errors with its standard error from the phantom-to-phantom scatter of the s
 (s/√n), and the mean element MAE, F1 and volume error. The issue's ring figures are means
 over sectors and discs; a mean over independent phantoms as well is the same estimator
 with more samples, so the ring and rim verdicts use the mean ring errors. The trend verdict
-uses the pooled slope and says whether it is distinguishable from zero (|slope| > 2 SE).
+uses the pooled slope and says whether it is distinguishable from zero (|slope| > 2 SE; with
+n − 1 degrees of freedom, about a 90 % interval at six phantoms).
 By default the clean cases, which hold the "Done when" targets, are scored on six phantoms
-(with three the standard error of a trend is about 0.1 pp/mm, a third of the target) and
-the artefacts and tracking cases on the first three (their trends miss or have no target
-by a wide margin); the default takes 4–8 min on 2 cores. Options:
+and the artefacts and tracking cases on the first three (their trends miss the target by
+several times, or have none); the reasons and figures are in ``docs/ct-accuracy.md``
+("Trend over independent phantoms"). The default takes 2–8 min on 2 cores, by their load.
+Options:
 
-``--diameter-mm 2.9 --height-mm 0.6``  the phantom (default: 5.7 Mvox at 10 µm, a few
-                                      minutes on 2 cores; the thesis's specimen is
+``--diameter-mm 2.9 --height-mm 0.6``  the phantom (default: 5.7 Mvox at 10 µm; the
+                                      thesis's specimen is
                                       ``--diameter-mm 25.2 --height-mm 9.54``);
 ``--voxels-um 10 20``                 voxel sizes;
 ``--cases clean artefacts tracking``  which phantoms to score;
