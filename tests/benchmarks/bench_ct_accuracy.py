@@ -149,7 +149,8 @@ def _constant_errors(acc) -> dict[str, tuple[float, float]]:
     }
 
 
-def _interior_errors(acc, phase: str, column: str = "error_pp"):
+def _interior_rings(acc, phase: str, column: str = "error_pp"):
+    """One column of a phase's interior rings (the rim ring left out), ring 1 first."""
     rings = acc.rings[~acc.rings["rim"] & (acc.rings["phase"] == phase)]
     return rings[column].to_numpy()
 
@@ -190,15 +191,15 @@ def report(voxel_um: float, case: str, runs: list, wall_s: float, n_vox: int) ->
     print("   ring errors (pp, compax - truth), interior rings of 0.25 mm, hard | soft:")
     for phase in hard.phases["phase"]:
         rows = [
-            (name, [_interior_errors(scores[e], phase) for e in ("hard", "soft")])
+            (name, [_interior_rings(scores[e], phase) for e in ("hard", "soft")])
             for name, (_, _, scores) in zip(names, runs, strict=True)
         ]
         if len(runs) > 1:
-            rows.append(("mean", [_interior_errors(pooled[e], phase) for e in ("hard", "soft")]))
+            rows.append(("mean", [_interior_rings(pooled[e], phase) for e in ("hard", "soft")]))
             rows.append(
                 (
                     "± SE",
-                    [_interior_errors(pooled[e], phase, "error_se_pp") for e in ("hard", "soft")],
+                    [_interior_rings(pooled[e], phase, "error_se_pp") for e in ("hard", "soft")],
                 )
             )
         for name, errors in rows:
@@ -208,7 +209,7 @@ def report(voxel_um: float, case: str, runs: list, wall_s: float, n_vox: int) ->
     if case == "tracking":
         print("   true ring fractions (%, mean of the phantoms):")
         for phase in hard.phases["phase"]:
-            true = _interior_errors(hard, phase, "true_fraction")
+            true = _interior_rings(hard, phase, "true_fraction")
             print(f"     {phase:9s} " + " ".join(f"{100 * f:6.2f}" for f in true))
     header = f"{'max|ring|':>9s} {'rim':>6s} {'trend':>13s} {'MAE':>5s}"
     print(f"   per phantom: {'phase':9s} hard: {header}   soft: {header}     F1  volume")
