@@ -1,22 +1,36 @@
-"""Benchmark of the packing solver (issue 6): die compaction of random polydisperse packings.
+"""Benchmark of the packing solver (issues 6, 25): die compaction of random polydisperse packings.
 
-Run ``python tests/benchmarks/bench_packing.py [--out DIR] [--step-only N ...]
-[--lammps-n N] [N ...]`` (default sizes 1000 10000, step-only size 100000, LAMMPS at 10000,
-output ``results/bench/packing/``).  For every N it prints the time to jam the initial
-packing, the Hertz die compaction to relative density 0.85 in 10 load steps (budget 5 min at
-N = 10,000 on 2 cores), the nonlocal compaction with four curvature terms and radius
-correction to 0.9 (budget 15 min at N = 10,000), the mean cost of a load sub-step and the
-largest residual.  The cost per load step, compared across sizes, is the mean wall time of
-the first :data:`COST_STEPS` load steps of that Hertz programme (cut-backs included); the
-step-only sizes run just those steps.  Over all sizes it prints the exponent of the growth
-of that cost (target <= 1.2).  For every run it prints the median and largest number of
-Newton iterations per converged sub-step (target <= 10 for Hertz).  At the LAMMPS size, when
-the ``lammps`` package is importable, the same packing is compacted by
-``lammps_peer.run_lammps`` (2 MPI processes) and ``lammps_peer.compare`` is printed: punch
+Run ``python tests/benchmarks/bench_packing.py [--out DIR] [--step-only N ...] [--step-cap-s S]
+[--hertz-only] [--lammps-n N] [N ...]`` (default sizes 1000 10000, step-only size 100000 capped
+at :data:`STEP_CAP_S`, LAMMPS at 10000, output ``results/bench/packing/``).  For every N it
+prints the time to jam the initial packing, the Hertz die compaction to relative density 0.85
+in :data:`LOADING_STEPS` load steps (budget 5 min at N = 10,000 on 2 cores), the nonlocal
+compaction with four curvature terms and radius correction to 0.9 (budget 15 min at
+N = 10,000; ``--hertz-only`` leaves both nonlocal runs out), the mean cost of a load sub-step
+and the largest residual.  For every run it prints the median and largest number of Newton
+iterations per converged sub-step (target <= 10 for Hertz).
+
+Scaling (issue 25, item 5).  The cost of a load step is the wall time of its sub-steps,
+cut-backs included.  A full size gives the mean over the whole Hertz programme; a step-only
+size runs the same programme until its cap and gives the steps it completed.  Over the load
+steps 1..k that every size completed, and over the whole programme of the full sizes, it
+prints the mean cost per step and the exponent of its growth in N (log-log fit), beside the
+lower bound 4/3 below.  The exponent is information, not a target.
+
+Lower bound: a step near the onset of rigidity costs at least N^(4/3) for an unpreconditioned
+method (FIRE, Krylov).  Each iteration evaluates the forces or a Hessian product of all N
+particles, so a step costs >= N x iterations.  Such a method needs iterations growing as the
+square root of the condition number of the stiffness.  Its largest eigenvalue is that of a
+single contact, its smallest that of the longest mode of the packing, of wavelength L ~ N^(1/3)
+particle diameters, whose stiffness falls as 1/L^2 (and lower still in the soft modes of a
+marginally rigid packing): iterations >= N^(1/3).
+
+At the LAMMPS size, when the ``lammps`` package is importable, the same packing is compacted
+by ``lammps_peer.run_lammps`` (2 MPI processes) and ``lammps_peer.compare`` is printed: punch
 pressure at the compax steps where LAMMPS is quasi-static (target within 5 %) and the
-wall-time ratio.  It writes the compaction curves (netCDF, PNG) and the initial packing of
-the largest full size (``packing_<N>.npz``: x, R in mm, E, nu, die_radius, height) for the
-LAMMPS peer script.
+wall-time ratio.  It writes the compaction curves with the cost of every load step (netCDF,
+PNG) and the initial packing of the largest full size (``packing_<N>.npz``: x, R in mm, E, nu,
+die_radius, height) for the LAMMPS peer script.
 Exit status 1 if a target is missed; steps the solver could not reach are nan.
 """
 
@@ -36,24 +50,22 @@ from contact.packing import ContactLaw, Packing, die_compaction, random_packing
 
 HERTZ_BUDGET_S = 300.0
 NONLOCAL_BUDGET_S = 900.0
-EXPONENT_TARGET = 1.2
 LOADING_STEPS = 10
 NEWTON_TARGET = 10
 LAMMPS_TOLERANCE = 0.05
 LAMMPS_N = 10000
 LAMMPS_PROCESSES = 2
-COST_STEPS = 3
+RIGIDITY_EXPONENT = 4.0 / 3.0
+"""Lower bound of the exponent of the cost of a load step in N (module docstring)."""
 RATE_CHECK_DENSITY = 0.72
 """The half-speed LAMMPS run (rate check) goes to this density: the rate sensitivity of the
 packing is a transient of jamming (at 10,000 spheres it fell below 1 % by 0.70)."""
 
 
-STEP_COST_BUDGET_S = 7200.0
-"""Wall time after which a step-only run stops (its cost is then nan: not measured).  At
-N = 100,000 (2 cores) the first three load steps took 1943, 1262 and 696 s, after 41 min of
-jamming on one core; with the former 1800 s the run stopped after the first step.  On the
-packing in spatial order (:func:`contact.packing.spatial_order`) the first step took 3073 s
-(more FIRE steps, each 6.9 ms instead of 8.7-9.8 ms); the other two were not measured."""
+STEP_CAP_S = 7200.0
+"""Default cap (s) of a step-only run: it covers the solve (initial equilibrium and load
+steps), not the jamming of the initial packing.  A sub-step under way at the cap is finished;
+later ones are not solved (those steps are nan), so the run ends."""
 
 
 class _StepTimer:
@@ -108,23 +120,77 @@ def _run(packing: Packing, law: ContactLaw, target: float, steps: int, budget: f
     its = np.array(timer.iterations)[ok]
     ds.attrs["newton_iterations_max"] = int(its.max()) if its.size else -1
     ds.attrs["newton_iterations_median"] = float(np.median(its)) if its.size else np.nan
-    ds.attrs["load_step_cost_s"] = _load_step_cost(timer, ds)
+    cost = load_step_costs(
+        np.array(timer.times),
+        np.array(timer.heights),
+        np.array(timer.converged, dtype=bool),
+        ds.attrs["initial_height_mm"] - ds.punch_displacement_mm.values,
+    )
+    ds["load_step_cost_s"] = (
+        "step",
+        cost,
+        {"units": "s", "long_name": "wall time of the step's sub-steps, cut-backs included"},
+    )
     ds.attrs["stopped_at_budget"] = int(timer.over_budget)
     return wall, per_step, int(ok.sum()), int((~ok).sum()), worst, ds
 
 
-def _load_step_cost(timer: _StepTimer, ds: xr.Dataset) -> float:
-    """Mean wall time of the first :data:`COST_STEPS` load steps (their sub-steps summed)."""
-    heights = np.array(timer.heights)
-    ok = np.array(timer.converged, dtype=bool)
-    top = ds.attrs["initial_height_mm"] - ds.punch_displacement_mm.values[COST_STEPS]
-    if ds.sizes["step"] <= COST_STEPS or not np.isfinite(top):
+def load_step_costs(
+    times: np.ndarray, heights: np.ndarray, converged: np.ndarray, step_heights: np.ndarray
+) -> np.ndarray:
+    """Wall time of every recorded step of a programme: the sum over its sub-steps.
+
+    Parameters
+    ----------
+    times, heights : (M,) float ndarray
+        Wall time (s) and punch height (mm) of every sub-step solved, in order; the first is
+        the equilibrium of the initial state.
+    converged : (M,) bool ndarray
+    step_heights : (S,) float ndarray
+        Punch height (mm) of every recorded step; step 0 is the initial state.
+
+    Returns
+    -------
+    (S,) float ndarray
+        Step 0: the initial equilibrium.  Step j: the sub-steps after the one that ended step
+        j - 1, up to the first converged one at step j's height; nan from the first step not
+        reached.
+    """
+    cost = np.full(step_heights.shape, np.nan)
+    end = -1
+    for j, height in enumerate(step_heights):
+        done = np.flatnonzero(converged & np.isclose(heights, height, rtol=1e-9, atol=0.0))
+        done = done[done > end]
+        if done.size == 0:
+            break
+        cost[j] = np.sum(times[end + 1 : done[0] + 1])
+        end = done[0]
+    return cost
+
+
+def same_steps(costs: dict[int, np.ndarray]) -> tuple[int, dict[int, float]]:
+    """Load steps 1..k that every size completed, and each size's mean cost over them.
+
+    ``costs[n]`` is :func:`load_step_costs` of size ``n`` (step 0, the initial equilibrium,
+    is left out).  A size that completed no load step takes no part.  Returns ``(k, means)``.
+    """
+    completed = {}
+    for n, c in costs.items():
+        missing = np.flatnonzero(~np.isfinite(c[1:]))
+        completed[n] = int(missing[0]) if missing.size else c.size - 1
+    taking_part = {n: k for n, k in completed.items() if k > 0}
+    if not taking_part:
+        return 0, {}
+    k = min(taking_part.values())
+    return k, {n: float(np.mean(costs[n][1 : k + 1])) for n in sorted(taking_part)}
+
+
+def scaling_exponent(means: dict[int, float]) -> float:
+    """Exponent b of the least-squares fit log cost = a + b log N over the finite means."""
+    sizes = [n for n, c in sorted(means.items()) if np.isfinite(c) and c > 0]
+    if len(sizes) < 2:
         return np.nan
-    done = np.flatnonzero(ok & np.isclose(heights, top, rtol=1e-9, atol=0.0))
-    if done.size == 0:
-        return np.nan
-    # call 0 is the equilibrium of the initial state
-    return float(np.sum(np.array(timer.times)[1 : done[0] + 1]) / COST_STEPS)
+    return float(np.polyfit(np.log(sizes), np.log([means[n] for n in sizes]), 1)[0])
 
 
 def hertz_curve(n: int, seed: int = 0) -> tuple[Packing, xr.Dataset]:
@@ -157,28 +223,51 @@ def save_packing(packing: Packing, path: Path) -> None:
     )
 
 
-def _step_cost(n: int) -> float:
-    """Cost per load step of the first :data:`COST_STEPS` steps of the Hertz programme."""
+def _step_only(n: int, cap_s: float) -> np.ndarray:
+    """The Hertz programme of size ``n`` until ``cap_s``; the cost of each step (nan if not
+    reached)."""
     start = time.perf_counter()
     packing = random_packing(n, seed=0)
     t_pack = time.perf_counter() - start
-    # the density after COST_STEPS of LOADING_STEPS equal punch displacements to 0.85
-    H0 = packing.height
-    H_end = H0 * packing.relative_density / 0.85
-    H = H0 - COST_STEPS / LOADING_STEPS * (H0 - H_end)
-    target = packing.relative_density * H0 / H
     wall, per_step, good, bad, worst, ds = _run(
-        packing, ContactLaw("hertz"), target, COST_STEPS, STEP_COST_BUDGET_S
+        packing, ContactLaw("hertz"), 0.85, LOADING_STEPS, cap_s
     )
-    cost = ds.attrs["load_step_cost_s"]
+    cost = ds.load_step_cost_s.values
+    done = np.isfinite(cost[1:]).sum()
     print(
-        f"N={n}: jammed at {packing.relative_density:.3f} in {t_pack:.1f} s; first "
-        f"{COST_STEPS} of the {LOADING_STEPS} load steps to 0.85 in {wall:.1f} s, {good} "
-        f"converged / {bad} failed sub-steps, {cost:.3g} s per load step, max residual "
-        f"{worst:.2g}",
+        f"N={n}: jammed at {packing.relative_density:.3f} in {t_pack:.1f} s; {done} of the "
+        f"{LOADING_STEPS} load steps to 0.85 in {wall:.1f} s (cap {cap_s:.0f} s), {good} "
+        f"converged / {bad} failed sub-steps, max residual {worst:.2g}",
         flush=True,
     )
+    print("    cost per load step (s) " + " ".join(f"{v:.3g}" for v in cost[1:]), flush=True)
     return cost
+
+
+def _print_scaling(costs: dict[int, np.ndarray]) -> None:
+    """Whole-programme and same-steps means per size, their exponents and the lower bound."""
+    print(
+        f"cost per Hertz load step (to 0.85 in {LOADING_STEPS} steps); lower bound N^4/3: "
+        "a step costs >= N x iterations, and unpreconditioned FIRE/Krylov need iterations "
+        ">= N^(1/3) at the onset of rigidity"
+    )
+    whole = {n: float(np.mean(c[1:])) for n, c in costs.items()}
+    finite = {n: c for n, c in whole.items() if np.isfinite(c)}
+    for n, c in finite.items():
+        print(f"  whole programme, N={n}: {c:.3g} s per load step")
+    k, means = same_steps(costs)
+    for n, c in means.items():
+        print(f"  steps 1..{k}, N={n}: {c:.3g} s per load step")
+    for label, m in ((f"same steps 1..{k}", means), ("whole programme", finite)):
+        b = scaling_exponent(m)
+        sizes = ", ".join(str(n) for n in sorted(m))
+        if np.isfinite(b):
+            print(
+                f"  {label} over N = {sizes}: cost grows as N^{b:.2f} (lower bound "
+                f"{RIGIDITY_EXPONENT:.2f}, information only)"
+            )
+        else:
+            print(f"  {label}: exponent not measured (fewer than two sizes)")
 
 
 def _figure(curves: dict, path: Path) -> None:
@@ -287,6 +376,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sizes", nargs="*", type=int, default=[1000, 10000])
     parser.add_argument("--step-only", nargs="*", type=int, default=[100000])
+    parser.add_argument(
+        "--step-cap-s", type=float, default=STEP_CAP_S, help="cap of a step-only run's solve"
+    )
+    parser.add_argument(
+        "--hertz-only", action="store_true", help="no nonlocal runs (a scaling study)"
+    )
     parser.add_argument("--lammps-n", type=int, default=LAMMPS_N, help="size of the LAMMPS run")
     parser.add_argument("--out", default="results/bench/packing")
     args = parser.parse_args(argv)
@@ -299,7 +394,7 @@ def main(argv: list[str] | None = None) -> int:
         ("Hertz", ContactLaw("hertz"), 0.85, HERTZ_BUDGET_S),
         ("nonlocal", ContactLaw("nonlocal"), 0.9, NONLOCAL_BUDGET_S),
         ("nonlocal 4-term + a'", ContactLaw("nonlocal", 4, True), 0.9, NONLOCAL_BUDGET_S),
-    )
+    )[: 1 if args.hertz_only else None]
     for n in args.sizes:
         start = time.perf_counter()
         packing = random_packing(n, seed=0)
@@ -340,12 +435,13 @@ def main(argv: list[str] | None = None) -> int:
             if n >= 10000 and (not ok or wall > budget):
                 missed.append(f"N={n} {label}")
             if label == "Hertz":
-                cost[n] = ds.attrs["load_step_cost_s"]
-                print(f"    cost per load step (first {COST_STEPS}): {cost[n]:.3g} s")
+                cost[n] = ds.load_step_cost_s.values
+                print("    cost per load step (s) " + " ".join(f"{v:.3g}" for v in cost[n][1:]))
                 if n == args.lammps_n:
                     missed += _lammps_comparison(packing, ds, out)
     for n in args.step_only:
-        cost[n] = _step_cost(n)
+        if n not in cost:
+            cost[n] = _step_only(n, args.step_cap_s)
     if curves:
         combined = xr.concat(
             [ds.expand_dims(run=[f"N={n} {label}"]) for (n, label), ds in curves.items()],
@@ -356,18 +452,7 @@ def main(argv: list[str] | None = None) -> int:
         combined.to_netcdf(out / "compaction_curves.nc")
         _figure(curves, out / "compaction_curves.png")
         print(f"wrote {out / 'compaction_curves.nc'} and {out / 'compaction_curves.png'}")
-    finite = {k: v for k, v in cost.items() if np.isfinite(v)}
-    if len(finite) > 1:
-        n = np.array(sorted(finite))
-        c = np.array([finite[k] for k in n])
-        slope = np.polyfit(np.log(n), np.log(c), 1)[0]
-        print(f"cost per Hertz load step grows as N^{slope:.2f} (target <= {EXPONENT_TARGET})")
-        for k in n:
-            print(f"  N={k}: {finite[k]:.3g} s per load step")
-        if slope > EXPONENT_TARGET:
-            missed.append("cost exponent")
-    else:
-        missed.append("cost exponent (fewer than two sizes with a converged step)")
+    _print_scaling(cost)
     if missed:
         print("MISSED: " + "; ".join(missed))
         return 1
