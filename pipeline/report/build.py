@@ -55,6 +55,7 @@ def build_report(cfg: WorkflowConfig, results: str | Path, out_dir: str | Path) 
         context = _context(cfg, tests_dir, tmp / "figures")
         context["contact_figures"] = _figure_folder(results / "contact", tmp / "figures")
         context["packing_figures"] = _figure_folder(results / "packing", tmp / "figures")
+        context["plastic"] = _plastic_section(results / "packing_plastic", tmp / "figures")
         context["calibration"] = calibration_context(results, tmp / "figures")
         context["ct"] = ct_context(cfg, results, tmp / "figures")
         context["fe"] = fe_context(results, tmp / "figures")
@@ -176,6 +177,30 @@ def _figure_folder(folder: Path, fig_dir: Path) -> list[dict]:
         shutil.copy(folder / figure["path"], fig_dir / figure["path"])
         figure["src"] = f"figures/{figure['path']}"
     return figures
+
+
+def _plastic_section(folder: Path, fig_dir: Path) -> dict | None:
+    """Figures and summary table of the elasto-plastic die compaction (issue 25)."""
+    figures = _figure_folder(folder, fig_dir)
+    if not figures:
+        return None
+    summary = read_csv(folder / "summary.csv", "the die-compaction summary")
+    names = {
+        "law": "law",
+        "max_density": "max ρ",
+        "max_punch_pressure_MPa": "max punch (MPa)",
+        "unloaded_density": "unloaded ρ",
+        "springback": "springback",
+        "residual_wall_pressure_MPa": "residual die wall (MPa)",
+        "heckel_yield_pressure_MPa": "Heckel P_y (MPa)",
+        "heckel_r2": "Heckel r²",
+        "energy_balance_error": "energy balance error",
+        "final_pressure_fraction": "last/max punch pressure",
+        "wall_time_s": "wall time (s)",
+    }
+    with reading(folder / "summary.csv", "the die-compaction summary"):
+        table = summary[list(names)].rename(columns=names)
+    return {"figures": figures, "summary": _html_table(table, "{:.3g}")}
 
 
 def _get(rows: pd.DataFrame, test_id: str, column: str) -> float | None:

@@ -1,19 +1,21 @@
 """Figure folders of the contact-law and packing-solver sections of the report.
 
-``compax contact-figures`` and ``compax packing-figures`` (rules ``contact_figures`` and
-``packing_figures``) call :func:`write_contact_figures` and :func:`write_packing_figures`:
-each runs its figure maker into a temporary folder, indexes the figures in
-``figures.json`` with a provenance record and moves the folder into place.
+``compax contact-figures``, ``compax packing-figures`` and ``compax plastic-compaction``
+(rules ``contact_figures``, ``packing_figures`` and ``plastic_compaction``) call
+:func:`write_contact_figures`, :func:`write_packing_figures` and
+:func:`write_plastic_figures`: each runs its figure maker into a temporary folder, indexes
+the figures in ``figures.json`` with a provenance record and moves the folder into place.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from pipeline.io import atomic_directory, provenance, write_json_atomic
 
-__all__ = ["write_contact_figures", "write_packing_figures"]
+__all__ = ["write_contact_figures", "write_packing_figures", "write_plastic_figures"]
 
 
 def write_contact_figures(out: str | Path) -> list[dict]:
@@ -34,6 +36,42 @@ def write_packing_figures(out: str | Path) -> list[dict]:
     from pipeline.report._packing_figures import packing_figures
 
     return _write_figures(packing_figures, Path(out))
+
+
+def write_plastic_figures(
+    out: str | Path, settings: dict[str, Any], *, progress: bool = True
+) -> dict[str, Any]:
+    """Elasto-plastic die compaction (issue 25) of one small packing in the folder ``out``.
+
+    Runs the similarity solution, the semi-mechanistic DC law and Hertz on the same packing
+    of MCC-like spheres, loading to ``settings["target_density"]`` and unloading, and writes
+    the pressure-density, Heckel and contact-state figures, each run's dataset
+    (``compaction_<law>.nc``) and ``summary.csv``, all with the provenance of ``settings``
+    (the ``packing.plastic`` config block).
+
+    Returns
+    -------
+    dict
+        ``figures`` (the index) and ``summary`` (the table of
+        :func:`pipeline.report._plastic_figures.plastic_summary`).
+
+    Raises
+    ------
+    InputError
+        A setting out of range, or a target density the packing cannot be compacted to.
+    """
+    from pipeline.report._plastic_figures import PLASTIC_MATERIAL, plastic_figures
+
+    out = Path(out)
+    record = provenance(
+        config={"packing": {"plastic": dict(settings)}, "material": dict(PLASTIC_MATERIAL)}
+    )
+    with atomic_directory(out) as tmp:
+        done = plastic_figures(tmp, settings, record, progress)
+        for figure in done["figures"]:
+            figure["path"] = Path(figure["path"]).name
+        write_json_atomic(tmp / "figures.json", {"figures": done["figures"], "provenance": record})
+    return done
 
 
 def _write_figures(make: Callable[[Path], list[dict]], out: Path) -> list[dict]:

@@ -6,6 +6,7 @@ rule report:
         tests=rules.summarize_tests.output,
         contact=rules.contact_figures.output,
         packing=rules.packing_figures.output,
+        plastic=rules.plastic_compaction.output,
         calibration=rules.calibration.input,
         ct=rules.ct_all.input,
         fe=rules.fe.input,
