@@ -176,7 +176,7 @@ def _heckel_figure(datasets: dict[str, xr.Dataset], path: Path) -> None:
         y = ds.heckel.values[loading]
         if "heckel_yield_pressure_MPa" in ds.attrs:
             P_y, r2 = ds.attrs["heckel_yield_pressure_MPa"], ds.attrs["heckel_r2"]
-            name = f"{label}: P_y = {P_y:.3g} MPa (r² = {r2:.2f})"
+            name = f"{label}: $P_y$ = {P_y:.3g} MPa ($r^2$ = {r2:.2f})"
         else:
             name = f"{label}: no fit (fewer than 3 steps in the window)"
         ax.plot(p, y, "o", ms=4, color=colour, label=name)
@@ -193,7 +193,7 @@ def _heckel_figure(datasets: dict[str, xr.Dataset], path: Path) -> None:
 
 
 def _states_figure(ds: xr.Dataset, path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(5.4, 3.6))
+    fig, ax = plt.subplots(figsize=(8.4, 3.6))
     step = ds.step.values
     for name, label, colour in (
         ("plastic_contacts", "plastic (on the loading law past yield)", "tab:red"),
@@ -204,11 +204,12 @@ def _states_figure(ds: xr.Dataset, path: Path) -> None:
     unloading = np.flatnonzero(ds.phase.values == "unloading")
     if unloading.size:
         ax.axvspan(unloading[0] - 0.5, step[-1] + 0.5, color="0.92", zorder=0)
-        ax.text(unloading[0] - 0.4, 0.97, "unloading", transform=ax.get_xaxis_transform(),
-                va="top", fontsize=8, color="0.4")  # fmt: skip
+        ax.text(unloading[0] - 0.4, 1.01, "unloading", transform=ax.get_xaxis_transform(),
+                va="bottom", fontsize=8, color="0.4")  # fmt: skip
     ax.set(xlabel="load step", ylabel="loaded contacts")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.yaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.legend(frameon=False, fontsize=7, loc="upper left")
+    ax.legend(frameon=False, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -276,9 +277,11 @@ def plastic_figures(
             "caption": "Loaded contacts on their plastic loading law (past first yield), in "
             "their elastic regime before yield, and on their elastic unloading branch below "
             "their historical maximum, per recorded step of the semi-mechanistic DC run; the "
-            "grey band is the unloading.  During loading most contacts are plastic, a few unload "
-            "as the packing rearranges; the first unloading step puts every loaded contact "
-            "on its elastic branch, and the contacts open as the punch leaves the compact.",
+            "grey band is the unloading.  During loading most contacts are plastic, and a "
+            "growing number unload as the packing rearranges; on unloading nearly every loaded "
+            "contact is on its elastic branch (a few reload past their maximum as the packing "
+            "rearranges), and contacts open as the punch rises.  Those still loaded at the end "
+            "hold the compact against the die wall: its residual stress.",
         },
     ]
     return {"figures": figures, "summary": summary}

@@ -96,6 +96,13 @@ def test_snakemake_validate_wrapper_names_field(config_dir):
     assert "85-00-04" in str(info.value) and "diameter_mm" in str(info.value)
 
 
+def test_bad_plastic_compaction_size_names_the_field(config_dir):
+    with open(config_dir / "config.yaml", "a") as handle:
+        handle.write("packing:\n  plastic:\n    particles: 2\n")
+    with pytest.raises(InputError, match=r"config\.yaml: field 'packing\.plastic\.particles'"):
+        load_config("config/config.yaml")
+
+
 def _options(schema: dict, path: tuple = ()) -> list[tuple]:
     """Every option of the config schema below a top-level block, as a key path."""
     found = []
@@ -159,3 +166,6 @@ def test_command_line_defaults_are_the_schema_defaults():
         "ct", "comparison", "correlation_length_mm"
     )
     assert compare.rescans is None and schema_default("ct", "comparison", "rescans") == []
+    plastic = parser.parse_args(["plastic-compaction", "--out", "o"])
+    for key in ("particles", "seed", "target_density", "loading_steps", "unloading_steps"):
+        assert getattr(plastic, key) == schema_default("packing", "plastic", key)

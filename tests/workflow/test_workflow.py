@@ -26,6 +26,9 @@ cy\t85-15-05\tvirgin\tcyclic\tresources/demo/tests/cy.csv\tmts\t0.16\t0.08\t3\t
 cy-aged\t85-15-05\taged\tcyclic\tresources/demo/tests/cy-aged.csv\tmts\t0.16\t0.08\t3\t26.95
 """
 
+PLASTIC_TINY = {"particles": 6, "seed": 1, "target_density": 0.7, "loading_steps": 3,
+                "unloading_steps": 2}  # fmt: skip
+
 
 def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run(args, cwd=cwd, capture_output=True, text=True, check=False)
@@ -59,6 +62,8 @@ def workdir(tmp_path_factory) -> Path:
     # the cheapest FE stage: this test checks its wiring, not the bias of bonded platens
     config["fe"].update(platens="frictionless", n_radial=4, n_axial=4, strain_step=0.008,
                         max_corrections=1)  # fmt: skip
+    # a tiny elasto-plastic die compaction: its wiring into the report, not its Heckel fit
+    config["packing"] = {"plastic": PLASTIC_TINY}
     (root / "config" / "config.yaml").write_text(yaml.safe_dump(config))
     done = _run([sys.executable, "-m", "pipeline.cli", "demo-data", "--quiet"], root)
     assert done.returncode == 0, done.stderr
@@ -94,8 +99,15 @@ def test_outputs_and_report(workdir):
         "FE model of the specimen test",
         "frictionless platens",
         "Quantification accuracy of these numbers",  # ct-accuracy beside the profiles
+        "Elasto-plastic die compaction",
+        "Heckel plot of the plastic laws",
+        "figures/plastic_heckel.png",
+        "Heckel P_y (MPa)",  # the summary table
     ):
         assert needle in html
+    plastic = pd.read_csv(results / "packing_plastic" / "summary.csv", comment="#")
+    assert list(plastic["law"]) == ["hertz", "similarity", "semimechanistic"]
+    assert plastic.loc[1:, "springback"].gt(0).all()
     accuracy = pd.read_csv(
         results / "ct" / "85-15-05-virgin-before" / "accuracy_phases.csv", comment="#"
     )
@@ -113,6 +125,9 @@ def test_outputs_and_report(workdir):
         "fe_fields_85-15.png",
         "fe_grid_85-15.png",
         "ct_85-15-05-virgin-before_accuracy.png",
+        "plastic_pressure.png",
+        "plastic_heckel.png",
+        "plastic_states.png",
     ):
         assert (results / "report" / "figures" / src).stat().st_size > 10_000
 
