@@ -25,6 +25,7 @@ def run(tmp_path_factory):
     return out, done
 
 
+@pytest.mark.slow
 def test_figures_data_and_index_are_written(run):
     out, done = run
     index = json.loads((out / "figures.json").read_text())
@@ -41,6 +42,7 @@ def test_figures_data_and_index_are_written(run):
         assert {"loading", "unloading"} <= set(ds.phase.values)
 
 
+@pytest.mark.slow
 def test_summary_is_finite_and_matches_the_datasets(run):
     out, done = run
     summary = pd.read_csv(out / "summary.csv", comment="#").set_index("law")
@@ -83,7 +85,9 @@ def test_bad_flag_is_one_line_and_exit_2(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_target_below_the_initial_density_names_the_block(tmp_path):
+    """The one check the schema cannot make: the packing's initial density (it jams it)."""
     with pytest.raises(InputError, match=r"packing\.plastic: target_density: must exceed"):
         write_plastic_figures(tmp_path / "out", {**TINY, "target_density": 0.2}, progress=False)
     assert not (tmp_path / "out").exists()
