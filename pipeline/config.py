@@ -6,7 +6,8 @@ so a bad sheet gives the same message either way: the file, the row, the field a
 rule it broke. ``config/schema/config.schema.json`` is also the single home of every
 workflow default: Snakemake's ``validate`` fills them into ``config``, and
 :func:`load_config` fills them in the same way, so rules and sub-commands read each option
-without repeating its default (:func:`schema_default` gives one to a command-line flag).
+without repeating its default (:func:`schema_default` gives one to a command-line flag,
+and :func:`check_options` checks the flags of a block against the same schema).
 """
 
 from __future__ import annotations
@@ -58,6 +59,24 @@ def schema_default(*keys: str) -> Any:
     for key in keys:
         node = node.get("properties", {}).get(key) or node["additionalProperties"]
     return copy.deepcopy(node["default"])
+
+
+def check_options(values: Mapping[str, Any], *keys: str) -> None:
+    """Check the options of one config block, given on a command line, against the schema.
+
+    ``keys`` is the block's path in the config, e.g. ``check_options(flags, "packing",
+    "plastic")``; a bad value raises :class:`InputError` naming the field as the config's
+    validation does (``field 'packing.plastic.particles': 2 is less than the minimum of 4``).
+    """
+    node = _config_schema()
+    for key in keys:
+        node = node["properties"][key]
+    error = jsonschema.exceptions.best_match(
+        jsonschema.Draft202012Validator(node).iter_errors(dict(values))
+    )
+    if error is not None:
+        field = ".".join([*keys, *map(str, error.absolute_path)])
+        raise InputError(f"field '{field}': {error.message}")
 
 
 def _filling_defaults(validator_class: type) -> type:

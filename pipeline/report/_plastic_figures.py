@@ -19,10 +19,11 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from contact import ContactError  # noqa: E402
 from contact.packing import ContactLaw, die_compaction, random_packing  # noqa: E402
-from pipeline._errors import InputError  # noqa: E402
+from pipeline import InputError  # noqa: E402
+from pipeline.config import check_options  # noqa: E402
 from pipeline.io import write_csv_atomic, write_netcdf_atomic  # noqa: E402
 
-__all__ = ["PLASTIC_MATERIAL", "plastic_figures", "plastic_summary"]
+__all__ = ["PLASTIC_MATERIAL", "plastic_figures", "plastic_summary", "run_compactions"]
 
 #: MCC-like spheres, in the range of Table 3.1: E (MPa), nu, sigma_y (MPa).
 PLASTIC_MATERIAL = {"E": 10.0e3, "nu": 0.3, "sigma_y": 50.0}
@@ -31,12 +32,6 @@ _LAWS = (
     ("similarity", "similarity solution", "tab:orange"),
     ("semimechanistic", "semi-mechanistic, DC", "tab:blue"),
 )
-_SETTINGS = {  # field of packing.plastic -> (smallest value, type)
-    "particles": (4, int),
-    "loading_steps": (1, int),
-    "unloading_steps": (1, int),
-    "seed": (0, int),
-}
 
 
 def _law(kind: str) -> ContactLaw:
@@ -45,30 +40,23 @@ def _law(kind: str) -> ContactLaw:
     return ContactLaw(kind, sigma_y=PLASTIC_MATERIAL["sigma_y"], loading="DC")
 
 
-def _check(settings: dict[str, Any]) -> None:
-    for name, (low, kind) in _SETTINGS.items():
-        value = settings[name]
-        if not isinstance(value, kind) or isinstance(value, bool) or value < low:
-            raise InputError(
-                f"packing.plastic.{name}: expected an integer >= {low}, got {value!r}"
-            )
-    rho = settings["target_density"]
-    if not isinstance(rho, int | float) or not 0.0 < rho < 1.0:
-        raise InputError(
-            f"packing.plastic.target_density: expected a relative density in (0, 1), got {rho!r}"
-        )
-
-
 def run_compactions(settings: dict[str, Any], progress: bool = True) -> dict[str, xr.Dataset]:
     """One die compaction per law of the same packing, loading then unloading.
 
     ``settings`` is the ``packing.plastic`` block (``particles``, ``seed``,
-    ``target_density``, ``loading_steps``, ``unloading_steps``). Each dataset of
-    :func:`contact.packing.die_compaction` gets the attribute ``wall_time_s``.
+    ``target_density``, ``loading_steps``, ``unloading_steps``), checked against its
+    schema. Each dataset of :func:`contact.packing.die_compaction` gets the attributes
+    ``E_MPa``, ``nu`` (the spheres) and ``wall_time_s`` (of its run).
+
+    Raises
+    ------
+    InputError
+        A setting out of its schema's range, or a target density at or below the
+        packing's initial one.
     """
     from tqdm.auto import tqdm
 
-    _check(settings)
+    check_options(settings, "packing", "plastic")
     material = {k: PLASTIC_MATERIAL[k] for k in ("E", "nu")}
     packing = random_packing(settings["particles"], seed=settings["seed"], **material)
     out = {}

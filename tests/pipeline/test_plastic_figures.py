@@ -68,11 +68,16 @@ def test_summary_is_finite_and_matches_the_datasets(run):
 
 
 @pytest.mark.parametrize(
-    ("field", "value"),
-    [("particles", 2), ("loading_steps", 0), ("target_density", 1.2), ("seed", -1)],
+    ("field", "value", "needle"),
+    [
+        ("particles", 2, "2 is less than the minimum of 4"),
+        ("loading_steps", 0, "0 is less than the minimum of 1"),
+        ("target_density", 1.2, "1.2 is greater than or equal to the maximum of 1"),
+        ("seed", 0.5, "0.5 is not of type 'integer'"),
+    ],
 )
-def test_bad_settings_name_the_field(tmp_path, field, value):
-    with pytest.raises(InputError, match=rf"packing\.plastic\.{field}: expected"):
+def test_bad_settings_name_the_field(tmp_path, field, value, needle):
+    with pytest.raises(InputError, match=rf"^field 'packing\.plastic\.{field}': {needle}$"):
         write_plastic_figures(tmp_path / "out", {**TINY, field: value}, progress=False)
     assert not (tmp_path / "out").exists()
 
@@ -81,7 +86,10 @@ def test_bad_flag_is_one_line_and_exit_2(tmp_path, capsys):
     code = main(["plastic-compaction", "--out", str(tmp_path / "out"), "--particles", "1"])
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1
-    assert "packing.plastic.particles: expected an integer >= 4, got 1" in err
+    assert err == (
+        "compax plastic-compaction: error: field 'packing.plastic.particles': "
+        "1 is less than the minimum of 4"
+    )
     assert not (tmp_path / "out").exists()
 
 
