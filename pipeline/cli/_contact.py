@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 from pipeline.config import schema_default
 
@@ -90,9 +91,11 @@ def _plastic_compaction(args: argparse.Namespace) -> int:
     settings = {key: getattr(args, key) for key in _PLASTIC}
     done = write_plastic_figures(args.out, settings, progress=args.progress)
     semi = done["summary"].set_index("law").loc["semimechanistic"]
+    P_y = semi["heckel_yield_pressure_MPa"]
+    heckel = "no Heckel fit" if math.isnan(P_y) else f"Heckel P_y {P_y:.3g} MPa"
     print(
         f"{len(done['figures'])} figures, {len(done['summary'])} die compactions of "
         f"{args.particles} spheres; semi-mechanistic: springback {semi['springback']:.3g}, "
-        f"Heckel P_y {semi['heckel_yield_pressure_MPa']:.3g} MPa -> {args.out}"
+        f"{heckel} -> {args.out}"
     )
     return 0
