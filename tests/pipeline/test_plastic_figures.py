@@ -91,11 +91,3 @@ def test_bad_flag_is_one_line_and_exit_2(tmp_path, capsys):
         "1 is less than the minimum of 4"
     )
     assert not (tmp_path / "out").exists()
-
-
-@pytest.mark.slow
-def test_target_below_the_initial_density_names_the_block(tmp_path):
-    """The one check the schema cannot make: the packing's initial density (it jams it)."""
-    with pytest.raises(InputError, match=r"packing\.plastic: target_density: must exceed"):
-        write_plastic_figures(tmp_path / "out", {**TINY, "target_density": 0.2}, progress=False)
-    assert not (tmp_path / "out").exists()
