@@ -225,8 +225,8 @@ def fire_branch_relax(
     relative force residual (a creeping relaxation, e.g. of a just-jammed packing whose tiny
     forces Newton balances at once), or before a particle could move farther than
     ``max_move`` (the Verlet list would be stale).  ``state`` = (dt, α, steps since the last
-    uphill step, dt bound, steps done, smallest radius, best relative residual, steps at it)
-    carries the minimisation across calls.
+    uphill step, dt bound, steps done, smallest radius, best relative residual, steps at it,
+    unloaded flag) carries the minimisation across calls.
 
     Returns (steps, converged).
     """
@@ -273,6 +273,7 @@ def fire_branch_relax(
         if count == 0.0 or f_max <= rel_tol * mean_f or worst < zero:
             state[0], state[1], state[2], state[3] = dt, alpha, n_pos, dt_max
             state[4] = done + step
+            state[8] = 1.0 if count == 0.0 or worst < zero else 0.0
             return step, True
         if f_max < 0.5 * state[6] * mean_f:
             state[6], state[7] = f_max / mean_f, done + step
@@ -320,7 +321,7 @@ def relax_branches(
     max_steps: int,
     zero: float = 0.0,
     patience: int = 50_000,
-) -> tuple[NDArray, int, bool]:
+) -> tuple[NDArray, int, bool, bool]:
     """Relax a plastic load step in a die by FIRE on the branch forces of ``histories``.
 
     Parameters
@@ -349,12 +350,14 @@ def relax_branches(
         Relaxed centres, mm.
     steps : int
     converged : bool
+    unloaded : bool
+        Whether it stopped because no contact is loaded (beyond ``zero``).
     """
     table = histories.fire_table
     skin = float(radius.min())
     x = np.array(x, dtype=float)
     v = np.zeros_like(x)
-    state = np.array([0.0, 0.1, 0.0, 0.0, 0.0, skin, np.inf, 0.0])
+    state = np.array([0.0, 0.1, 0.0, 0.0, 0.0, skin, np.inf, 0.0, 0.0])
     walls = _wall_columns(radius, histories)
     done, converged = 0, False
     threads = numba.get_num_threads()
@@ -385,7 +388,7 @@ def relax_branches(
                 break
     finally:
         numba.set_num_threads(threads)
-    return x, done, converged
+    return x, done, converged, converged and state[8] == 1.0
 
 
 def _pair_columns(i, j, radius, histories) -> NDArray:

@@ -129,7 +129,7 @@ class PlasticSteps:
         options = kwargs.get("options", SolverOptions())
         if geometry is not None and options.plastic_fire:
             # FIRE on the branch forces finds the rearrangements; its state sets the branches
-            y, fire_steps, _ = relax_branches(
+            y, fire_steps, _, unloaded = relax_branches(
                 spheres.position,
                 spheres.radius,
                 *geometry,
@@ -140,6 +140,10 @@ class PlasticSteps:
                 patience=options.plastic_fire_patience,
             )
             start = Spheres(y, spheres.radius, spheres.E, spheres.nu)
+            if unloaded:
+                # the walls have left the packing: the zero-force state (Newton would balance
+                # the round-off forces of a mechanism)
+                return self._finish(_unloaded(start, walls, law, previous), 0, 0, fire_steps, None)
             above = histories.approach_at(y, *geometry) >= histories.history.delta_max
             branch = np.where(above, LOADING, ELASTIC_BRANCH)
         switched = np.zeros(keys.size, np.int64)
@@ -169,6 +173,13 @@ class PlasticSteps:
         if result.converged and passes == self.max_passes and (up.any() or down.any()):
             conflicts += int(up.sum() + down.sum())
             result.converged = False
+        return self._finish(result, passes, conflicts, fire_steps, law_n)
+
+    def _finish(self, result, passes, conflicts, fire_steps, law_n):
+        """``result`` with the histories it would commit, its energies and its counts."""
+        histories = self.histories
+        if law_n is None:
+            law_n = BranchLaw(histories, histories.keys, np.full(histories.keys.size, EITHER))
         new, state = histories.updated(result.contacts, result.contacts.gamma)
         result.history = new
         result.state = state
@@ -212,9 +223,13 @@ class PlasticSteps:
         With the residual :math:`\mathbf{r}(\mathbf{x}, t) = 0` and the Hessian
         :math:`\mathbf{H} = -\partial\mathbf{r}/\partial\mathbf{x}`, the path moves by
         :math:`\mathrm{d}\mathbf{x}/\mathrm{d}t = \mathbf{H}^{-1}\partial_t\mathbf{r}`, so
-        :math:`F' = \partial_t F + \nabla_x F\cdot\mathrm{d}\mathbf{x}/\mathrm{d}t`; the
-        partial derivatives are central differences (relative step 1e-6 of the smallest
-        radius), the solve is :class:`._linear.LinearSolver`'s.  Rattlers stay put.
+        :math:`F' = \partial_t F + \nabla_x F\cdot\mathrm{d}\mathbf{x}/\mathrm{d}t =
+        \partial_t F - \partial_t\mathbf{r}\cdot\mathbf{H}^{-1}\partial_t\mathbf{r}`
+        (the load force is :math:`\partial U/\partial t`, so :math:`\nabla_x F =
+        -\partial_t\mathbf{r}`), within :math:`[0, \partial_t F]` at a stable equilibrium
+        (the bounds are applied: near a mechanism the floppy modes spoil the solve).  The
+        partial derivatives in *t* are central differences (step 1e-6 of the smallest radius),
+        the solve is :class:`._linear.LinearSolver`'s.  Rattlers stay put.
         """
         spheres = self.histories.radius
         R_min = float(spheres.min())
@@ -245,11 +260,38 @@ class PlasticSteps:
         v = LinearSolver(rtol=1e-10).solve(H, r_t, symmetric=True)
         if v is None:
             return F_t
-        v = v.reshape(-1, 3)
-        scale = eps / max(float(np.abs(v).max()), 1e-300)
-        F_x_plus = state(x + scale * v, t)[2]
-        F_x_minus = state(x - scale * v, t)[2]
-        return F_t + (F_x_plus - F_x_minus) / (2.0 * scale)
+        # the load force is dU/dt, so grad F = -dr/dt and F' = F_t - r_t . H^-1 r_t, which a
+        # stable equilibrium keeps in [0, F_t]; near a mechanism (the just-jammed start, the
+        # compact the punch leaves) the floppy modes make the solve unreliable: the bounds hold
+        return float(np.clip(F_t - r_t @ v, 0.0, max(F_t, 0.0)))
+
+
+def _unloaded(spheres: Spheres, walls: list, law: ContactLaw, previous) -> StepResult:
+    """The zero-force state at the centres of ``spheres`` (no contact loaded)."""
+    R_min = float(spheres.radius.min())
+    system = StepSystem(
+        Spheres(spheres.position.copy(), spheres.radius, spheres.E, spheres.nu),
+        walls,
+        law,
+        0.5 * R_min,
+    )
+    contacts = system.contacts(spheres.position)
+    C = len(contacts)
+    solver = previous.linear_solver if previous is not None else LinearSolver()
+    return StepResult(
+        position=spheres.position,
+        contacts=contacts,
+        force=np.zeros(C),
+        radius=np.zeros(C),
+        gamma_eff=contacts.gamma.copy(),
+        residual=0.0,
+        iterations=0,
+        converged=True,
+        unloaded=True,
+        pairs=system.pairs,
+        anchor=system.anchor,
+        linear_solver=solver,
+    )
 
 
 class _Forces:
