@@ -31,7 +31,12 @@ PACKAGES = ("pipeline", "mechanics", "contact")
 #: The designated shared-kernels modules: compiled kernels that several modules of their
 #: package call. Their names may be imported across modules even when underscore-prefixed.
 KERNEL_MODULES = frozenset(
-    {"mechanics._kernel", "mechanics.material._kernel", "pipeline.ct._kernels"}
+    {
+        "mechanics._kernel",
+        "mechanics.material._kernel",
+        "pipeline.ct._kernels",
+        "contact.packing._fire",
+    }
 )
 PACKING_MAX_LINES = 600
 

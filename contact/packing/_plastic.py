@@ -47,7 +47,7 @@ from ._history import EITHER, ELASTIC_BRANCH, LOADING, BranchLaw, ContactHistori
 from ._linear import LinearSolver
 from ._model import ContactLaw, Spheres
 from ._options import SolverOptions
-from ._predictor import _die_geometry
+from ._predictor import die_geometry
 from ._solver import solve_step
 from ._system import TOUCH, StepResult, StepSystem, rattler_mask
 
@@ -125,7 +125,7 @@ class PlasticSteps:
         loading = histories.loading & (not self.elastic_start)
         keys, branch = histories.keys, np.where(loading, LOADING, ELASTIC_BRANCH)
         start, fire_steps = spheres, 0
-        geometry = _die_geometry(walls)
+        geometry = die_geometry(walls)
         options = kwargs.get("options", SolverOptions())
         if geometry is not None and options.plastic_fire:
             # FIRE on the branch forces finds the rearrangements; its state sets the branches

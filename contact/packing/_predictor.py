@@ -37,7 +37,7 @@ from ._system import TOUCH, StepSystem, by_key, force_balance, relative_residual
 __all__: list[str] = []
 
 
-def _die_geometry(walls: list) -> tuple[float, float] | None:
+def die_geometry(walls: list) -> tuple[float, float] | None:
     """(die radius, punch height) if ``walls`` are those of :func:`._die.die_walls`."""
     if len(walls) != 3:
         return None
@@ -87,7 +87,7 @@ def fire_predictor(
     fire_tol = options.fire_tol if fire_tol is None else fire_tol
     follow_tol = options.follow_tol[0] if follow_tol is None else follow_tol
     s = system.spheres
-    geometry = _die_geometry(system.walls)
+    geometry = die_geometry(system.walls)
     # the compiled FIRE forces are Hertz's; a plastic law's steps have their own FIRE on the
     # branch forces (:mod:`._fire_plastic`, run by :class:`._plastic.PlasticSteps`)
     plastic = system.plastic is not None
