@@ -228,6 +228,26 @@ def _totals(sums):
 
 
 @numba.njit(cache=True)
+def fire_mixing(power, vv, ff, dt, alpha, n_pos, dt_max):
+    """FIRE's velocity mixing and time step after a step of power F·v (Bitzek et al. 2006):
+    ``(keep, mix, dt, alpha, n_pos)``, with v <- keep·v + (mix + dt)·F next (keep = 0 after
+    an uphill step)."""
+    keep, mix = 0.0, 0.0
+    if power > 0.0:
+        keep = 1.0 - alpha
+        mix = alpha * np.sqrt(vv / ff) if ff > 0.0 else 0.0
+        n_pos += 1
+        if n_pos > 5:
+            dt = min(1.1 * dt, dt_max)
+            alpha *= 0.99
+    else:
+        dt *= 0.5
+        alpha = 0.1
+        n_pos = 0
+    return keep, mix, dt, alpha, n_pos
+
+
+@numba.njit(cache=True)
 def _kick(F, v, keep, gain, lo, hi):
     """v <- keep·v + gain·F for particles ``lo`` … ``hi − 1``; returns the largest |v|²."""
     fastest = 0.0
@@ -326,18 +346,7 @@ def fire_relax(
             return step, True
         if worst < zero or f_max < rel_tol * mean_f:
             return step, True
-        keep, mix = 0.0, 0.0
-        if power > 0.0:
-            keep = 1.0 - alpha
-            mix = alpha * np.sqrt(vv / gg) if gg > 0.0 else 0.0
-            n_pos += 1
-            if n_pos > 5:
-                dt = min(1.1 * dt, dt_max)
-                alpha *= 0.99
-        else:
-            dt *= 0.5
-            alpha = 0.1
-            n_pos = 0
+        keep, mix, dt, alpha, n_pos = fire_mixing(power, vv, gg, dt, alpha, n_pos, dt_max)
         # v <- keep v + mix F + dt F (keep = 0 after an uphill step), then cap the move of a
         # step: deep random overlaps at the start must not fling particles through a wall
         for b in numba.prange(n):

@@ -26,7 +26,16 @@ from numpy.typing import NDArray
 from contact import PlasticContactLaw
 
 from ._contacts import candidate_pairs, contact_key
-from ._fire import _NO_FUSION, _PAIR_BLOCKS, STEP_CAP, _drift, _kick, _largest_move, _norms
+from ._fire import (
+    _NO_FUSION,
+    _PAIR_BLOCKS,
+    STEP_CAP,
+    _drift,
+    _kick,
+    _largest_move,
+    _norms,
+    fire_mixing,
+)
 
 __all__: list[str] = []
 
@@ -281,18 +290,7 @@ def fire_branch_relax(
             state[0], state[1], state[2], state[3] = dt, alpha, n_pos, dt_max
             state[4] = done + step
             return step, False
-        keep, mix = 0.0, 0.0
-        if power > 0.0:
-            keep = 1.0 - alpha
-            mix = alpha * np.sqrt(vv / ff) if ff > 0.0 else 0.0
-            n_pos += 1
-            if n_pos > 5:
-                dt = min(1.1 * dt, dt_max)
-                alpha *= 0.99
-        else:
-            dt *= 0.5
-            alpha = 0.1
-            n_pos = 0
+        keep, mix, dt, alpha, n_pos = fire_mixing(power, vv, ff, dt, alpha, n_pos, dt_max)
         for b in numba.prange(n):
             sums[b, 0] = _kick(F, v, keep, mix + dt, b * N // n, (b + 1) * N // n)
         fastest = np.sqrt(np.max(sums[:, 0]))
