@@ -90,11 +90,11 @@ def _unit_law(x, table):
 
 
 @numba.njit(cache=True)
-def _branch_force(xi, c, table):
+def _branch_force(xi, f, R, g_max, P_max, h_e, table):
     """Force (N), stiffness dP/dξ (N/mm) and loaded approach (mm: beyond the residual
     approach, in the contact's variables) of a contact at approach ``xi`` (its own
-    variables) with history columns ``c`` (:data:`_COLUMNS`)."""
-    f, R, g_max, P_max, h_e = c[0], c[1], c[2], c[3], c[4]
+    variables) with the history columns (:data:`_COLUMNS`) factor ``f``, pair radius ``R``,
+    ``g_max``, ``P_max`` and ``h_e``."""
     g = f * xi
     if g <= 0.0:
         return 0.0, 0.0, 0.0
@@ -121,10 +121,15 @@ def _pair_block(x, i, j, hp, table, lo, hi, L, K, stats):
         d0 = x[b, 0] - x[a, 0]
         d1 = x[b, 1] - x[a, 1]
         d2 = x[b, 2] - x[a, 2]
-        dist = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        if dist == 0.0:
+        reach = hp[m, 0]
+        d2s = d0 * d0 + d1 * d1 + d2 * d2
+        # apart (or coincident): no force on any branch
+        if d2s >= reach * reach or d2s == 0.0:
             continue
-        P, k, e = _branch_force(hp[m, 0] - dist, hp[m, 1:], table)
+        dist = np.sqrt(d2s)
+        P, k, e = _branch_force(
+            reach - dist, hp[m, 1], hp[m, 2], hp[m, 3], hp[m, 4], hp[m, 5], table
+        )
         if P <= 0.0:
             continue
         worst = max(worst, e)
@@ -163,7 +168,11 @@ def _particle_block(x, height, die_radius, hw, table, lo, hi, L, K, F, k_sum, st
                 gap = x[a, 2] + R_a - height
             else:
                 gap = R_a + r - die_radius
-            P, k, e = _branch_force(gap, hw[a, w, 1:], table)
+            if gap <= 0.0:
+                continue
+            P, k, e = _branch_force(
+                gap, hw[a, w, 1], hw[a, w, 2], hw[a, w, 3], hw[a, w, 4], hw[a, w, 5], table
+            )
             if P <= 0.0:
                 continue
             worst = max(worst, e)
@@ -218,11 +227,16 @@ def fire_branch_relax(
     max_move,
     max_steps,
     patience,
+    dt_scale,
 ):
-    """FIRE on the branch forces in place, as :func:`._fire.fire_relax` (its time step from
-    the Gershgorin bound of the stiffness, unit masses, the move of a step capped at
-    :data:`._fire.STEP_CAP` of the smallest radius; forces summed in blocks of a fixed
-    order, the same to the last bit whatever the number of threads).
+    """FIRE on the branch forces in place, as :func:`._fire.fire_relax` (unit masses, the
+    move of a step capped at :data:`._fire.STEP_CAP` of the smallest radius; forces summed in
+    blocks of a fixed order, the same to the last bit whatever the number of threads).
+
+    The largest time step is ``dt_scale`` / sqrt(λ), λ the Gershgorin bound of the largest
+    eigenvalue of the Hessian (twice the largest stiffness sum of a particle), refreshed at
+    every step.  The symplectic Euler steps of FIRE are stable below 2 / sqrt(λ_max), so any
+    ``dt_scale`` < 2 is; :func:`._fire.fire_relax` keeps 1, half that limit.
 
     ``hp`` (M, 6) holds, per candidate pair, :math:`R_i + R_j` and the history columns
     (factor, pair radius, γ_max, P_max, h_e); ``hw`` (N, 3, 6) the particle's radius and the
@@ -271,11 +285,12 @@ def fire_branch_relax(
                 k_sum,
                 stats[n + b],
             )
-        if (done + step) % 64 == 0:
-            bound = 2.0 * np.max(k_sum)
-            if bound > 0.0:
-                dt_max = 1.0 / np.sqrt(bound)
-                dt = min(dt, dt_max) if dt > 0.0 else dt_max
+        # the bound of every step (the stiffness of a contact jumps where it passes its
+        # largest approach), from the stiffness sums the force blocks have just made
+        bound = 2.0 * np.max(k_sum)
+        if bound > 0.0:
+            dt_max = dt_scale / np.sqrt(bound)
+            dt = min(dt, dt_max) if dt > 0.0 else dt_max
         for b in numba.prange(n):
             _norms(F, v, b * N // n, (b + 1) * N // n, sums[b])
         mean_f, count, worst, f_max, power, vv, ff = _block_totals(stats, sums)
@@ -319,6 +334,7 @@ def relax_branches(
     max_steps: int,
     zero: float = 0.0,
     patience: int = 50_000,
+    dt_scale: float = 1.0,
 ) -> tuple[NDArray, int, bool, bool]:
     """Relax a plastic load step in a die by FIRE on the branch forces of ``histories``.
 
@@ -341,6 +357,8 @@ def relax_branches(
         (the walls leave the packing without load; Newton finds the zero-force state).
     patience : int
         Also stop once this many FIRE steps have not halved the best relative residual.
+    dt_scale : float
+        Largest time step relative to 1 / sqrt of the Gershgorin bound (stable below 2).
 
     Returns
     -------
@@ -380,6 +398,7 @@ def relax_branches(
                 0.5 * skin,
                 max_steps - done,
                 patience,
+                dt_scale,
             )
             done += steps + 1
             if converged or done - state[7] >= patience:

@@ -81,7 +81,13 @@ class SolverOptions:
         iterations (:mod:`._fire_plastic`); without it Newton does the rearrangements.
     plastic_fire_patience : int
         FIRE steps of a plastic step without halving the best relative force residual after
-        which Newton takes over (a creeping relaxation, e.g. of the just-jammed start).
+        which Newton tries to take over (a creeping relaxation, e.g. of the just-jammed start).
+    plastic_newton_attempt : int
+        Newton iterations of such an attempt; if they do not converge, FIRE goes on (the slow
+        rearrangements at the onset of rigidity).
+    plastic_fire_dt_scale : float
+        Largest FIRE time step of a plastic step relative to 1 / sqrt of the Gershgorin bound
+        of the Hessian (stable below 2; the Hertz FIRE keeps 1).
     """
 
     fire_tol: float = 1e-6
@@ -106,6 +112,8 @@ class SolverOptions:
     active_set_passes: int = 8
     plastic_fire: bool = True
     plastic_fire_patience: int = 50_000
+    plastic_newton_attempt: int = 20
+    plastic_fire_dt_scale: float = 1.8
 
 
 @dataclass(frozen=True)

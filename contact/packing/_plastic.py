@@ -129,23 +129,14 @@ class PlasticSteps:
         options = kwargs.get("options", SolverOptions())
         if geometry is not None and options.plastic_fire:
             # FIRE on the branch forces finds the rearrangements; its state sets the branches
-            y, fire_steps, _, unloaded = relax_branches(
-                spheres.position,
-                spheres.radius,
-                *geometry,
-                histories,
-                rel_tol=options.fire_tol,
-                max_steps=options.fire_steps,
-                zero=TOUCH * float(spheres.radius.min()),
-                patience=options.plastic_fire_patience,
+            y, fire_steps, unloaded, branch = self._relax(
+                spheres, walls, law, geometry, previous, kwargs
             )
             start = Spheres(y, spheres.radius, spheres.E, spheres.nu)
             if unloaded:
                 # the walls have left the packing: the zero-force state (Newton would balance
                 # the round-off forces of a mechanism)
                 return self._finish(_unloaded(start, walls, law, previous), 0, 0, fire_steps, None)
-            above = histories.approach_at(y, *geometry) >= histories.history.delta_max
-            branch = np.where(above, LOADING, ELASTIC_BRANCH)
         switched = np.zeros(keys.size, np.int64)
         result, passes = None, 0
         while passes < self.max_passes:
@@ -175,6 +166,52 @@ class PlasticSteps:
             result.converged = False
         return self._finish(result, passes, conflicts, fire_steps, law_n)
 
+    def _relax(self, spheres, walls, law, geometry, previous, kwargs):
+        """FIRE on the branch forces (:func:`._fire_plastic.relax_branches`), with Newton
+        attempts where it creeps.
+
+        FIRE stops when ``options.plastic_fire_patience`` steps have not halved its best
+        residual.  A creeping relaxation may be the tiny forces of a settled contact network,
+        which a few Newton iterations (``options.plastic_newton_attempt``) balance at once; or
+        the slow rearrangements of a packing at the onset of rigidity, which only FIRE gets
+        through: then FIRE goes on from where it stopped, within ``options.fire_steps`` in all.
+
+        Returns the positions, the FIRE steps, whether the walls have left the packing without
+        load, and the branches (of ``histories.keys``) the positions set.
+        """
+        options = kwargs.get("options", SolverOptions())
+        histories = self.histories
+        y, fire_steps = spheres.position, 0
+        zero = TOUCH * float(spheres.radius.min())
+        while True:
+            y, steps, converged, unloaded = relax_branches(
+                y,
+                spheres.radius,
+                *geometry,
+                histories,
+                rel_tol=options.fire_tol,
+                max_steps=options.fire_steps - fire_steps,
+                zero=zero,
+                patience=options.plastic_fire_patience,
+                dt_scale=options.plastic_fire_dt_scale,
+            )
+            fire_steps += steps
+            above = histories.approach_at(y, *geometry) >= histories.history.delta_max
+            branch = np.where(above, LOADING, ELASTIC_BRANCH)
+            if converged or unloaded or fire_steps >= options.fire_steps:
+                return y, fire_steps, unloaded, branch
+            attempt = {**kwargs, "max_iter": options.plastic_newton_attempt}
+            trial = solve_step(
+                Spheres(y, spheres.radius, spheres.E, spheres.nu),
+                walls,
+                law,
+                previous=previous,
+                plastic=BranchLaw(histories, histories.keys, branch),
+                **attempt,
+            )
+            if trial.converged:
+                return trial.position, fire_steps, False, branch
+
     def _finish(self, result, passes, conflicts, fire_steps, law_n):
         """``result`` with the histories it would commit, its energies and its counts."""
         histories = self.histories
@@ -199,6 +236,14 @@ class PlasticSteps:
         along the equilibrium path of the step's branches (:meth:`load_slope`, given
         ``walls_at``; otherwise the trapezoidal rule).  One-sided slopes at the ends keep the
         kinks there (contacts switching branch as a step starts) out of the error.
+
+        The slopes are limited as in monotone cubic interpolation (Fritsch & Carlson 1980):
+        each to between 0 and 3 times the secant :math:`S = (F_b - F_a)/h`, the bounds within
+        which the cubic Hermite interpolant of *F* is monotone.  A smooth step has slopes near
+        *S*, far inside them.  A step through a rearrangement or the jamming of the packing
+        does not: the end state is close to a mechanism, the linear solve of
+        :meth:`load_slope` fails, and its bound, the stiffness at fixed positions, can be
+        many times *S*.  Unlimited, its correction can outweigh the whole step.
         """
         if self.load_force is not None:
             force = float(self.load_force(result))
@@ -207,8 +252,9 @@ class PlasticSteps:
                 self.work += 0.5 * (self._force + force) * h
                 if self.walls_at is not None and self._start is not None:
                     law_n = result.branch_law
-                    slope_a = self.load_slope(self._start, t_old, law_n)
-                    slope_b = self.load_slope(result.position, t_new, law_n)
+                    secant = (force - self._force) / h
+                    slope_a = _monotone(self.load_slope(self._start, t_old, law_n), secant)
+                    slope_b = _monotone(self.load_slope(result.position, t_new, law_n), secant)
                     self.work += h * h / 12.0 * (slope_a - slope_b)
             self._force = force
             self._start = result.position
@@ -292,6 +338,13 @@ def _unloaded(spheres: Spheres, walls: list, law: ContactLaw, previous) -> StepR
         anchor=system.anchor,
         linear_solver=solver,
     )
+
+
+def _monotone(slope: float, secant: float) -> float:
+    """``slope`` limited to between 0 and 3 times ``secant`` (Fritsch & Carlson 1980)."""
+    if secant == 0.0:
+        return 0.0
+    return secant * min(max(slope / secant, 0.0), 3.0)
 
 
 class _Forces:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from contact import ContactError
 from contact.packing import (
@@ -17,6 +19,7 @@ from contact.packing import (
     solve_step,
 )
 from contact.packing._history import ELASTIC_BRANCH, LOADING, BranchLaw
+from contact.packing._plastic import _monotone
 
 #: an MCC-like material of Table 3.1's range (E/sigma_y = 200)
 MCC = {"E": 10000.0, "nu": 0.3, "sigma_y": 50.0}
@@ -75,6 +78,38 @@ def test_energy_balance_punch_work_is_stored_plus_plastic_work(run):
     assert run.attrs["energy_balance_error"] <= 6e-2
     # dissipated work does not fall while unloading elastically (SC-like regime of DC)
     assert run.dissipated_work_Nmm.values[-1] >= 0.99 * run.dissipated_work_Nmm.values.max()
+
+
+def test_punch_work_of_every_loading_step_is_positive(run):
+    # the limited slopes keep the Hermite correction within a quarter of the step's force
+    # rise, so a step pressed on by a punch force >= 0 never does negative work
+    work = np.diff(run.punch_work_Nmm.values)
+    loading = run.phase.values[1:] == "loading"
+    assert np.all(work[loading] > 0.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.floats(-10.0, 10.0),
+    st.floats(-10.0, 10.0),
+    st.floats(-1e3, 1e3),
+    st.floats(-1e3, 1e3),
+)
+def test_limited_slopes_keep_the_hermite_cubic_monotone(F_a, F_b, m_a, m_b):
+    h = 0.5
+    secant = (F_b - F_a) / h
+    m_a, m_b = _monotone(m_a, secant), _monotone(m_b, secant)
+    u = np.linspace(0.0, 1.0, 401)
+    cubic = (
+        (2 * u**3 - 3 * u**2 + 1) * F_a
+        + (u**3 - 2 * u**2 + u) * h * m_a
+        + (-2 * u**3 + 3 * u**2) * F_b
+        + (u**3 - u**2) * h * m_b
+    )
+    steps = np.diff(cubic) * np.sign(F_b - F_a)
+    assert np.all(steps >= -1e-9 * (1.0 + abs(F_a) + abs(F_b)))
+    # a smooth step's slopes are left alone
+    assert _monotone(secant, secant) == pytest.approx(secant)
 
 
 def test_compaction_is_reproducible(run):
