@@ -437,7 +437,8 @@ def run_die_compaction(
     info : dict
         ``max_density``, ``unloaded_density`` (at the punch height where the punch force,
         averaged over a sample window, first vanished; nan if the punch got back to its
-        start first), ``springback`` (their difference),
+        start first), ``springback`` (the axial recovery :math:`z_0/z_\mathrm{max} - 1`, as
+        :func:`contact.packing.die_compaction` defines it),
         ``residual_wall_pressure_MPa`` (mean over the hold), ``knee_density`` and
         ``knee_wall_pressure_MPa`` (where the unloading punch pressure falls to 1 % of its
         largest: a frictionless, non-adhesive compact keeps expanding behind the punch with a
@@ -566,7 +567,7 @@ print           "MARK held ${{s}}"
         "max_density": volume / (area * z_max),
         "max_punch_pressure_MPa": float(curve["punch_pressure_MPa"][phase == "loading"].max()),
         "unloaded_density": volume / (area * z_zero) if reached else np.nan,
-        "springback": volume / (area * z_max) - volume / (area * z_zero) if reached else np.nan,
+        "springback": z_zero / z_max - 1.0 if reached else np.nan,
         "residual_wall_pressure_MPa": float(held["wall_pressure_MPa"].mean()),
         "wall_time_s": wall,
         "cpu_time_s": cpu,
@@ -772,7 +773,7 @@ def _die_case(args, material: str) -> str:
         f"{info['springback']:.4f}; residual die-wall pressure "
         f"{info['residual_wall_pressure_MPa']:.4g} MPa; punch pressure down to 1 % of its "
         f"maximum at density {info['knee_density']:.4f} (springback "
-        f"{info['max_density'] - info['knee_density']:.4f}), die wall "
+        f"{info['max_density'] / info['knee_density'] - 1.0:.4f}), die wall "
         f"{info['knee_wall_pressure_MPa']:.4g} MPa there"
     )
     if compax_curve is not None:
@@ -781,7 +782,7 @@ def _die_case(args, material: str) -> str:
         rho_knee, w_knee = unloaded_state(compax_curve, 0.01)
         print(
             f"  compax: max density {rho_max:.4f}, after unloading {rho_zero:.4f}: springback "
-            f"{rho_max - rho_zero:.4f} (where the punch leaves: unloaded density "
+            f"{rho_max / rho_zero - 1.0:.4f} (where the punch leaves: unloaded density "
             f"{compax_attrs.get('unloaded_density', np.nan):.4f}); residual die-wall pressure "
             f"{compax_attrs.get('residual_wall_pressure_MPa', np.nan):.4g} MPa; 1 % of the "
             f"maximum punch pressure at density {rho_knee:.4f}, die wall {w_knee:.4g} MPa; "
