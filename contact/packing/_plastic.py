@@ -277,14 +277,14 @@ class PlasticSteps:
         partial derivatives in *t* are central differences (step 1e-6 of the smallest radius),
         the solve is :class:`._linear.LinearSolver`'s.  Rattlers stay put.
         """
-        spheres = self.histories.radius
-        R_min = float(spheres.min())
+        radius = self.histories.radius
+        R_min = float(radius.min())
         margin = 0.5 * R_min
         eps = 1e-6 * R_min
 
         def state(y, s, jacobian=False):
             system = StepSystem(
-                Spheres(y.copy(), spheres, self._E, self._nu), self.walls_at(s), self.law, margin
+                Spheres(y.copy(), radius, self._E, self._nu), self.walls_at(s), self.law, margin
             )
             system.plastic = branch_law
             contacts = system.contacts(y)
@@ -315,29 +315,12 @@ class PlasticSteps:
 def _unloaded(spheres: Spheres, walls: list, law: ContactLaw, previous) -> StepResult:
     """The zero-force state at the centres of ``spheres`` (no contact loaded)."""
     R_min = float(spheres.radius.min())
+    x = spheres.position
     system = StepSystem(
-        Spheres(spheres.position.copy(), spheres.radius, spheres.E, spheres.nu),
-        walls,
-        law,
-        0.5 * R_min,
+        Spheres(x.copy(), spheres.radius, spheres.E, spheres.nu), walls, law, 0.5 * R_min
     )
-    contacts = system.contacts(spheres.position)
-    C = len(contacts)
     solver = previous.linear_solver if previous is not None else LinearSolver()
-    return StepResult(
-        position=spheres.position,
-        contacts=contacts,
-        force=np.zeros(C),
-        radius=np.zeros(C),
-        gamma_eff=contacts.gamma.copy(),
-        residual=0.0,
-        iterations=0,
-        converged=True,
-        unloaded=True,
-        pairs=system.pairs,
-        anchor=system.anchor,
-        linear_solver=solver,
-    )
+    return StepResult.zero_force(x, system.contacts(x), 0, system, solver)
 
 
 def _monotone(slope: float, secant: float) -> float:

@@ -19,8 +19,6 @@ radius), the step ends in the zero-force state.
 
 from __future__ import annotations
 
-import numpy as np
-
 from contact import ContactError
 
 from ._coupled import coupled_newton
@@ -122,21 +120,7 @@ def solve_step(
             stage = coupled_newton(system, stage, solver, control)
     x, contacts, out, res, iterations, unloaded = stage
     if unloaded:
-        C = len(contacts)
-        return StepResult(
-            position=x,
-            contacts=contacts,
-            force=np.zeros(C),
-            radius=np.zeros(C),
-            gamma_eff=contacts.gamma.copy(),
-            residual=0.0,
-            iterations=iterations,
-            converged=True,
-            unloaded=True,
-            pairs=system.pairs,
-            anchor=system.anchor,
-            linear_solver=solver,
-        )
+        return StepResult.zero_force(x, contacts, iterations, system, solver)
     return StepResult(
         position=x,
         contacts=contacts,

@@ -116,6 +116,26 @@ class StepResult:
     passes: int = 0
     conflicts: int = 0
 
+    @classmethod
+    def zero_force(cls, position, contacts, iterations, system, linear_solver) -> StepResult:
+        """The converged state of a step whose walls have left the packing without load:
+        every force exactly zero at ``position`` (``unloaded``)."""
+        C = len(contacts)
+        return cls(
+            position=position,
+            contacts=contacts,
+            force=np.zeros(C),
+            radius=np.zeros(C),
+            gamma_eff=contacts.gamma.copy(),
+            residual=0.0,
+            iterations=iterations,
+            converged=True,
+            unloaded=True,
+            pairs=system.pairs,
+            anchor=system.anchor,
+            linear_solver=linear_solver,
+        )
+
 
 class Evaluation(NamedTuple):
     r"""Residual of one state (:meth:`StepSystem.evaluate`).
