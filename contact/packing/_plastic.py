@@ -29,9 +29,11 @@ the contacts keep them by pair of bodies, also when they leave the candidate lis
 
 (frictionless spheres, quasi-static steps; the plastic work is whatever the law gives, which
 near the zero porosity limit of DC and HC need not grow).  The work of the walls is integrated
-by the trapezoidal rule over the accepted sub-steps, :math:`\sum \frac12(F_a + F_b)(t_b -
-t_a)` with the generalised force *F* conjugate to the load parameter *t*, so the balance holds
-to that rule's error, second order in the sub-step.
+over the accepted sub-steps by the Hermite (corrected trapezoidal) rule of the generalised
+force *F* conjugate to the load parameter *t*, with the slopes of the equilibrium path limited
+to keep its cubic monotone (:meth:`PlasticSteps.accept`), so the balance holds to that rule's
+error where the path is continuous; a step that snaps through a rearrangement releases energy
+no contact keeps.
 """
 
 from __future__ import annotations

@@ -180,6 +180,27 @@ def test_fire_table_follows_the_loading_law(kind):
     assert _unit_law(0.0, table) == (0.0, 0.0)
 
 
+@pytest.mark.parametrize("attempt", [1, 20])
+def test_fire_goes_on_where_a_newton_attempt_fails(attempt):
+    # a patience of 20 FIRE steps stops FIRE long before it has settled: an attempt of one
+    # Newton iteration cannot converge from there, so FIRE goes on (several rounds) until
+    # it converges itself; twenty iterations may converge where FIRE crept.  Either way the
+    # step ends at the tolerance, at the same state as FIRE without patience
+    packing = random_packing(12, seed=2, E=MCC["E"], nu=MCC["nu"])
+    walls = die_walls(packing.die_radius, 0.95 * packing.height)
+    reference = PlasticSteps(LAW, packing.spheres).solve(
+        packing.spheres, walls, LAW, tol=1e-8, max_iter=500, options=SolverOptions()
+    )
+    options = SolverOptions(plastic_fire_patience=20, plastic_newton_attempt=attempt)
+    result = PlasticSteps(LAW, packing.spheres).solve(
+        packing.spheres, walls, LAW, tol=1e-8, max_iter=500, options=options
+    )
+    assert result.converged and result.residual <= 1e-8
+    assert result.fire_steps > 20  # more than one round of FIRE
+    if attempt == 1:
+        np.testing.assert_allclose(result.force.sum(), reference.force.sum(), rtol=1e-6)
+
+
 def test_fire_on_the_branch_forces_hands_a_step_over_to_newton():
     packing = random_packing(12, seed=2, E=MCC["E"], nu=MCC["nu"])
     walls = die_walls(packing.die_radius, 0.95 * packing.height)
