@@ -44,6 +44,16 @@ _COMMAND_MODULES: tuple[str, ...] = (
 )
 
 
+def add_progress_option(parser: argparse.ArgumentParser, what: str) -> None:
+    """Add ``--progress/--no-progress`` (default on): progress bars of ``what`` on stderr."""
+    parser.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help=f"progress bars of {what} on stderr (default: on)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every registered sub-command."""
     import importlib

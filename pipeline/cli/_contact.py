@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import math
 
+from pipeline.cli import add_progress_option
 from pipeline.config import schema_default
 
 #: CLI flag -> (key of the ``packing.plastic`` config block, type, help)
@@ -60,12 +61,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             default=default,
             help=f"{text} (packing.plastic.{key}, default {default})",
         )
-    plastic.add_argument(
-        "--progress",
-        action=argparse.BooleanOptionalAction,
-        default=True,
-        help="progress bar of the runs on stderr (default: on)",
-    )
+    add_progress_option(plastic, "the runs")
     plastic.set_defaults(func=_plastic_compaction)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 
+from pipeline.cli import add_progress_option
 from pipeline.config import load_config
 
 #: CLI flag -> key of the ``fe:`` config block; a given flag overrides the config.
@@ -60,12 +61,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=int,
         help="recalibrations of the FE-corrected calibration at most (fe.max_corrections)",
     )
-    parser.add_argument(
-        "--progress",
-        action=argparse.BooleanOptionalAction,
-        default=True,
-        help="progress bars of the FE runs on stderr (default: on)",
-    )
+    add_progress_option(parser, "the FE runs")
     parser.set_defaults(func=_fe_specimen)
 
 
